@@ -1,0 +1,235 @@
+"""Mirror (ghost) particles at the tank and on every face of the moving plate.
+
+Randles & Libersky (1996) mirror boundaries, as the seed uses them (its Fig. 4):
+
+* every fluid particle within 2h of a solid face, and inside that face's extent, gets a
+  ghost mirrored in the face's plane: position 2 x_wall - x_i, normal velocity
+  2 V_wall,n - u_i,n, tangential velocity u_i,t (free slip), and the density and mass of i;
+* near a tank corner a particle also gets the ghost mirrored in both (in 3D, all three)
+  faces: one ghost for every non-empty subset of the faces it is near;
+* ghosts are made afresh every step;
+* nothing interacts across the plate: a ghost of plate face f is seen only from the fluid
+  side of f, and any other pair is cut when the segment between the two crosses the plate.
+
+The tank is open at the top: walls at x = 0, length (and y = 0, width in 3D), floor at z = 0.
+"""
+
+
+import taichi as ti
+
+from .particles import FLUID, PLATE_GHOST, TANK_GHOST, key_stride
+
+
+@ti.data_oriented
+class Boundaries:
+    def __init__(self, scene, particles):
+        self.p = particles
+        self.dim = scene.dim
+        self.support = 2.0 * scene.h
+        self.walls = tuple(scene.tank_extent)  # high walls of the horizontal axes
+        self.key_stride = key_stride(scene.dim)
+        self.has_plate = scene.plate is not None
+        self.hydrostatic_ghosts = scene.boundary.ghost_pressure == "hydrostatic"
+        self.reflect_depth = 0.5 * scene.resolution.dx  # deepest crossing repaired by reflection
+        if self.has_plate:
+            self.plate_centre = tuple(scene.plate_centre)
+            self.plate_half = tuple(scene.plate_half_size)
+        else:
+            self.plate_centre = (0.0,) * (self.dim - 1)
+            self.plate_half = (0.0,) * self.dim
+
+    # -- geometry -------------------------------------------------------------------------
+    @ti.func
+    def plate_box(self, plate_bottom):
+        """Lower and upper corners of the plate at the current bottom height."""
+        lo = ti.Vector.zero(self.p.real, self.dim)
+        hi = ti.Vector.zero(self.p.real, self.dim)
+        for a in ti.static(range(self.dim - 1)):
+            lo[a] = self.plate_centre[a] - self.plate_half[a]
+            hi[a] = self.plate_centre[a] + self.plate_half[a]
+        lo[self.dim - 1] = plate_bottom
+        hi[self.dim - 1] = plate_bottom + 2.0 * self.plate_half[self.dim - 1]
+        return lo, hi
+
+    @ti.func
+    def segment_hits_box(self, a, b, lo, hi):
+        """True when the open segment a-b passes through the interior of the box (slab test)."""
+        t0 = 0.0
+        t1 = 1.0
+        hit = True
+        for k in ti.static(range(self.dim)):
+            if hit:
+                if (a[k] <= lo[k] and b[k] <= lo[k]) or (a[k] >= hi[k] and b[k] >= hi[k]):
+                    hit = False
+                else:
+                    d = b[k] - a[k]
+                    if d != 0.0:
+                        ta = (lo[k] - a[k]) / d
+                        tb = (hi[k] - a[k]) / d
+                        t0 = ti.max(t0, ti.min(ta, tb))
+                        t1 = ti.min(t1, ti.max(ta, tb))
+                        if t0 >= t1:
+                            hit = False
+        return hit
+
+    @ti.func
+    def near_plate(self, x, lo, hi):
+        """Within a kernel support of the plate box? Farther points cannot see across it."""
+        d2 = 0.0
+        for a in ti.static(range(self.dim)):
+            gap = ti.max(ti.max(lo[a] - x[a], x[a] - hi[a]), 0.0)
+            d2 += gap * gap
+        return d2 < self.support * self.support
+
+    @ti.func
+    def visible_from(self, xi, near, xj, tag_j, lo, hi):
+        """`visible` for a point whose near_plate(xi) is `near`. From farther than 2h no segment
+        shorter than 2h reaches the plate, and a plate ghost within 2h lies across it, so only
+        the tag needs checking there."""
+        ok = tag_j < PLATE_GHOST
+        if near:
+            ok = self.visible(xi, xj, tag_j, lo, hi)
+        return ok
+
+    @ti.func
+    def visible(self, xi, xj, tag_j, lo, hi):
+        """May a point at xi (fluid side) interact with particle j? Only called when there is a plate."""
+        ok = True
+        if tag_j >= PLATE_GHOST:
+            face = tag_j - PLATE_GHOST
+            for f in ti.static(range(2 * self.dim)):
+                if face == f:
+                    if ti.static(f % 2 == 0):
+                        ok = xi[f // 2] < lo[f // 2]
+                    else:
+                        ok = xi[f // 2] > hi[f // 2]
+        else:
+            ok = not self.segment_hits_box(xi, xj, lo, hi)
+        return ok
+
+    @ti.func
+    def inside_plate(self, x, lo, hi):
+        inside = True
+        for a in ti.static(range(self.dim)):
+            if x[a] <= lo[a] or x[a] >= hi[a]:
+                inside = False
+        return inside
+
+    # -- contact ----------------------------------------------------------------------------
+    @ti.func
+    def keep_out_of_tank_walls(self, x, u):
+        """Reflect a particle that has just crossed the floor or a wall by at most
+        `reflect_depth` (a particle on the wall coincides with its own ghost and feels no
+        push, so it can drift a hair past it); deeper crossings are failures.
+
+        Returns (x, u, crossed_too_far)."""
+        too_far = False
+        for a in ti.static(range(self.dim)):
+            if x[a] < 0.0:
+                if -x[a] > self.reflect_depth:
+                    too_far = True
+                x[a] = -x[a]
+                u[a] = -u[a]
+            if ti.static(a < self.dim - 1):
+                if x[a] > self.walls[a]:
+                    if x[a] - self.walls[a] > self.reflect_depth:
+                        too_far = True
+                    x[a] = 2.0 * self.walls[a] - x[a]
+                    u[a] = -u[a]
+        return x, u, too_far
+
+    @ti.func
+    def keep_out_of_plate(self, x, u, lo, hi, plate_speed):
+        """Reflect a particle a hair inside the plate out through its nearest face, with the
+        face's velocity; returns (x, u, entered_too_far)."""
+        too_far = False
+        if self.inside_plate(x, lo, hi):
+            nearest = self.reflect_depth * 2.0 + 1.0
+            face = -1
+            for f in ti.static(range(2 * self.dim)):
+                depth = x[f // 2] - lo[f // 2] if ti.static(f % 2 == 0) else hi[f // 2] - x[f // 2]
+                if depth < nearest:
+                    nearest = depth
+                    face = f
+            if nearest > self.reflect_depth:
+                too_far = True
+            for f in ti.static(range(2 * self.dim)):
+                if face == f:
+                    a = ti.static(f // 2)
+                    plane = lo[a] if ti.static(f % 2 == 0) else hi[a]
+                    wall_velocity = -plate_speed if ti.static(a == self.dim - 1) else 0.0
+                    x[a] = 2.0 * plane - x[a]
+                    u[a] = 2.0 * wall_velocity - u[a]
+        return x, u, too_far
+
+    # -- ghosts -----------------------------------------------------------------------------
+    @ti.func
+    def emit(self, source, x, u, tag, kind):
+        k = ti.atomic_add(self.p.ghost_count[None], 1)
+        if k < self.p.ghost_capacity:
+            slot = self.p.n_fluid + k
+            self.p.position[slot] = x
+            self.p.velocity[slot] = u
+            self.p.tag[slot] = tag
+            self.p.source[slot] = source
+            self.p.key[slot] = source * self.key_stride + kind
+
+    @ti.func
+    def make_ghosts(self, plate_bottom, plate_speed):
+        """Fill the ghost slots for the current fluid state; plate_speed is downward (m/s)."""
+        for _ in range(1):
+            self.p.ghost_count[None] = 0
+        for i in range(self.p.n_fluid):
+            if self.p.tag[i] == FLUID:
+                x = self.p.position[i]
+                u = self.p.velocity[i]
+                self.tank_ghosts(i, x, u)
+                if ti.static(self.has_plate):
+                    self.plate_ghosts(i, x, u, plate_bottom, plate_speed)
+
+    @ti.func
+    def tank_ghosts(self, i, x, u):
+        near = ti.Vector.zero(ti.i32, self.dim)  # 1 when within 2h of the axis' low or high face
+        wall = ti.Vector.zero(self.p.real, self.dim)
+        for a in ti.static(range(self.dim)):
+            if x[a] < self.support:
+                near[a] = 1
+            if ti.static(a < self.dim - 1):  # the vertical axis has a floor and no lid
+                if self.walls[a] - x[a] < self.support:
+                    near[a] = 1
+                    wall[a] = self.walls[a]
+        for mask in ti.static(range(1, 2 ** self.dim)):
+            wanted = True
+            for a in ti.static(range(self.dim)):
+                if ti.static((mask >> a) & 1):
+                    if near[a] == 0:
+                        wanted = False
+            if wanted:
+                g = x
+                v = u
+                for a in ti.static(range(self.dim)):
+                    if ti.static((mask >> a) & 1):
+                        g[a] = 2.0 * wall[a] - x[a]
+                        v[a] = -u[a]
+                self.emit(i, g, v, TANK_GHOST, mask)
+
+    @ti.func
+    def plate_ghosts(self, i, x, u, plate_bottom, plate_speed):
+        lo, hi = self.plate_box(plate_bottom)
+        for face in ti.static(range(2 * self.dim)):
+            a = ti.static(face // 2)
+            low_face = ti.static(face % 2 == 0)
+            plane = lo[a] if low_face else hi[a]
+            distance = plane - x[a] if low_face else x[a] - plane
+            within = distance > 0.0 and distance < self.support
+            for b in ti.static(range(self.dim)):
+                if ti.static(b != a):
+                    if x[b] < lo[b] or x[b] > hi[b]:
+                        within = False
+            if within:
+                g = x
+                v = u
+                g[a] = 2.0 * plane - x[a]
+                wall_velocity = -plate_speed if ti.static(a == self.dim - 1) else 0.0
+                v[a] = 2.0 * wall_velocity - u[a]
+                self.emit(i, g, v, PLATE_GHOST + face, 2 ** self.dim + face)

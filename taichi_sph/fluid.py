@@ -1,0 +1,201 @@
+"""WCSPH fluid: Tait equation of state, continuity, momentum with Morris viscosity, the
+Shepard filter and the Shepard-normalised interpolation used by probes and the renderer.
+
+Equations (DESIGN.md section 1; sums over fluid and ghost neighbours j visible from i):
+
+    p = c0^2 rho0 / gamma ((rho / rho0)^gamma - 1)                                 (Tait)
+    d rho_i / dt = sum_j m u_ij . grad_i W_ij                                         (continuity)
+    d u_i / dt = g - sum_j m (p_i + p_j) / (rho_i rho_j) grad_i W_ij
+                 + sum_j m (mu_i + mu_j) (x_ij . grad_i W_ij) u_ij
+                         / (rho_i rho_j (r^2 + 0.01 h^2))                             (Morris et al. 1997)
+    rho_i <- sum_j m W_ij / sum_j (m / rho_j) W_ij, self term included              (Shepard filter)
+    p(x)  =  sum_j p_j V_j W(x - x_j) / sum_j V_j W(x - x_j),  V_j = m / rho_j        (probes)
+
+with mu_i = rho_i nu and nu = viscosity / rho0. All particles share one mass m.
+Both rates come from one sweep over the neighbours: they depend only on state n (Euler).
+"""
+
+
+import taichi as ti
+
+from .kernel import normalisation, wendland_f, wendland_w
+from .particles import FLUID, PLATE_GHOST, RETIRED
+
+
+@ti.data_oriented
+class FluidModel:
+    def __init__(self, scene, particles, grid, boundaries):
+        self.p = particles
+        self.grid = grid
+        self.bnd = boundaries
+        self.dim = scene.dim
+        f = scene.fluid
+        self.rho0 = f.rho0
+        self.gamma = f.gamma
+        self.tait_b = scene.c0 ** 2 * f.rho0 / f.gamma
+        self.nu = f.viscosity / f.rho0
+        self.viscous = f.viscosity > 0
+        self.gravity = f.gravity
+        self.h = scene.h
+        self.a_d = normalisation(scene.dim, scene.h)
+        self.mass = scene.particle_mass
+        self.support2 = (2.0 * scene.h) ** 2
+        self.eta2 = 0.01 * scene.h ** 2
+        self.has_plate = scene.plate is not None
+        self.hydrostatic_ghosts = scene.boundary.ghost_pressure == "hydrostatic"
+        self.min_volume_fraction = 0.5  # interpolation shows "no water" below half a kernel sum
+
+    # -- point functions ----------------------------------------------------------------
+    @ti.func
+    def pressure(self, rho):
+        ratio = rho / self.rho0
+        power = 0.0
+        if ti.static(self.gamma == 7.0):  # the usual exponent: multiplications, no pow
+            r2 = ratio * ratio
+            power = r2 * r2 * r2 * ratio
+        else:
+            power = ti.pow(ratio, self.gamma)
+        return self.tait_b * (power - 1.0)
+
+    @ti.func
+    def gravity_vector(self):
+        g = ti.Vector.zero(self.p.real, self.dim)
+        g[self.dim - 1] = -self.gravity
+        return g
+
+    @ti.func
+    def plate_box_or_empty(self, plate_bottom):
+        lo = ti.Vector.zero(self.p.real, self.dim)
+        hi = ti.Vector.zero(self.p.real, self.dim)
+        if ti.static(self.has_plate):
+            lo, hi = self.bnd.plate_box(plate_bottom)
+        return lo, hi
+
+    # -- passes -----------------------------------------------------------------------------
+    @ti.func
+    def gather(self, plate_accel):
+        """Copy every particle into the grid's sorted order, with its density and pressure."""
+        for k in range(self.p.n_total()):
+            i = self.grid.sorted_id[k]
+            self.p.position_s[k] = self.p.position[i]
+            self.p.velocity_s[k] = self.p.velocity[i]
+            self.p.tag_s[k] = self.p.tag[i]
+        self.gather_density(plate_accel)
+
+    @ti.func
+    def gather_density(self, plate_accel):
+        """Density of each sorted slot from its source; pressure from Tait (plus, as an option,
+        the hydrostatic difference between a ghost and its source, with the wall's acceleration)."""
+        for k in range(self.p.n_total()):
+            i = self.grid.sorted_id[k]
+            tag = self.p.tag[i]
+            if tag != RETIRED:
+                s = self.p.source[i]
+                rho = self.p.density[s]
+                p = self.pressure(rho)
+                if ti.static(self.hydrostatic_ghosts):
+                    if tag != FLUID:
+                        wall_accel = plate_accel if tag >= PLATE_GHOST else 0.0  # downward
+                        dz = self.p.position[i][self.dim - 1] - self.p.position[s][self.dim - 1]
+                        p += rho * (wall_accel - self.gravity) * dz
+                self.p.density_s[k] = rho
+                self.p.inv_density_s[k] = 1.0 / rho
+                self.p.pressure_s[k] = p
+
+    @ti.func
+    def rates(self, plate_bottom, max_speed2: ti.template(), max_accel2: ti.template()):
+        """Continuity and momentum for every fluid particle, in one sweep; also the maxima for dt."""
+        lo, hi = self.plate_box_or_empty(plate_bottom)
+        g = self.gravity_vector()
+        for k in range(self.p.n_total()):
+            if self.p.tag_s[k] == FLUID:
+                xi = self.p.position_s[k]
+                ui = self.p.velocity_s[k]
+                inv_rho_i = 1.0 / self.p.density_s[k]
+                p_i = self.p.pressure_s[k]
+                near = False
+                if ti.static(self.has_plate):
+                    near = self.bnd.near_plate(xi, lo, hi)
+                drho = 0.0
+                acc = ti.Vector.zero(self.p.real, self.dim)
+                ranges = self.grid.row_ranges(xi)
+                for row in ti.static(range(self.grid.n_rows)):
+                    for j in range(ranges[row, 0], ranges[row, 1]):
+                        x_ij = xi - self.p.position_s[j]
+                        r2 = x_ij.dot(x_ij)
+                        if r2 < self.support2 and j != k:
+                            seen = True
+                            if ti.static(self.has_plate):
+                                seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j],
+                                                             lo, hi)
+                            if seen:
+                                f = wendland_f(ti.sqrt(r2) / self.h, self.a_d, self.h)  # grad W = f x_ij
+                                u_ij = ui - self.p.velocity_s[j]
+                                inv_rho_j = self.p.inv_density_s[j]
+                                drho += f * u_ij.dot(x_ij)
+                                acc -= ((p_i + self.p.pressure_s[j]) * inv_rho_i * inv_rho_j * f) * x_ij
+                                if ti.static(self.viscous):  # mu_i + mu_j = nu (rho_i + rho_j)
+                                    acc += (self.nu * (inv_rho_i + inv_rho_j) * f * r2 / (r2 + self.eta2)) * u_ij
+                acc = acc * self.mass + g
+                i = self.grid.sorted_id[k]
+                self.p.density_rate[i] = drho * self.mass
+                self.p.acceleration[i] = acc
+                ti.atomic_max(max_speed2[None], ui.dot(ui))
+                ti.atomic_max(max_accel2[None], acc.dot(acc))
+
+    @ti.func
+    def shepard(self, plate_bottom):
+        """Shepard density filter (the seed applies it every 10 steps); writes slot-order density."""
+        lo, hi = self.plate_box_or_empty(plate_bottom)
+        w0 = wendland_w(0.0, self.a_d)
+        for k in range(self.p.n_total()):
+            if self.p.tag_s[k] == FLUID:
+                xi = self.p.position_s[k]
+                near = False
+                if ti.static(self.has_plate):
+                    near = self.bnd.near_plate(xi, lo, hi)
+                kernel_sum = w0
+                volume_sum = w0 * self.p.inv_density_s[k]
+                ranges = self.grid.row_ranges(xi)
+                for row in ti.static(range(self.grid.n_rows)):
+                    for j in range(ranges[row, 0], ranges[row, 1]):
+                        x_ij = xi - self.p.position_s[j]
+                        r2 = x_ij.dot(x_ij)
+                        if r2 < self.support2 and j != k:
+                            seen = True
+                            if ti.static(self.has_plate):
+                                seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j],
+                                                             lo, hi)
+                            if seen:
+                                w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
+                                kernel_sum += w
+                                volume_sum += w * self.p.inv_density_s[j]
+                self.p.density[self.grid.sorted_id[k]] = kernel_sum / volume_sum
+
+    @ti.func
+    def interpolate(self, x, plate_bottom):
+        """Shepard-normalised pressure at point x and the kernel volume sum there.
+
+        Returns (pressure, volume_sum); pressure is 0 (gauge) where the volume sum is below
+        `min_volume_fraction`, i.e. where the kernel sees no water."""
+        lo, hi = self.plate_box_or_empty(plate_bottom)
+        weighted = 0.0
+        volume_sum = 0.0
+        ranges = self.grid.row_ranges(x)
+        for row in ti.static(range(self.grid.n_rows)):
+            for j in range(ranges[row, 0], ranges[row, 1]):
+                x_j = self.p.position_s[j]
+                d = x - x_j
+                r2 = d.dot(d)
+                if r2 < self.support2:
+                    seen = True
+                    if ti.static(self.has_plate):
+                        seen = self.bnd.visible(x, x_j, self.p.tag_s[j], lo, hi)
+                    if seen:
+                        vw = self.mass * self.p.inv_density_s[j] * wendland_w(ti.sqrt(r2) / self.h, self.a_d)
+                        weighted += self.p.pressure_s[j] * vw
+                        volume_sum += vw
+        value = 0.0
+        if volume_sum >= self.min_volume_fraction:
+            value = weighted / volume_sum
+        return value, volume_sum

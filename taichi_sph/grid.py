@@ -1,0 +1,146 @@
+"""Cell-grid neighbour search: counting sort by cell, with a scan that runs on every backend.
+
+The grid's cells are support/reach wide (reach = 2: cells of h), so a particle's neighbours
+lie in the (2 reach + 1)^d cells around its own; cells of h waste a third fewer candidate
+pairs than cells of 2h (25 h^2 against 36 h^2 of searched area in 2D, for pi 4 h^2 of support). Each step (Green 2008, "Particle simulation using CUDA"):
+
+  1. count the particles in each cell (an integer atomic returns each particle's rank);
+  2. exclusive scan of the counts -> first slot of each cell;
+  3. scatter particle ids to their cell's slots;
+  4. order each cell's ids by a stable key, so the summation order, and hence the result,
+     does not depend on thread scheduling (bit-reproducible runs and resumes on cpu);
+  5. the caller gathers particle attributes in that order (locality in the pair loop).
+
+Cells are numbered with x fastest, so the cells of a row (x-reach .. x+reach) are contiguous:
+the neighbour loop visits (2 reach + 1)^(d-1) slot ranges, not (2 reach + 1)^d cells. Cells beyond the grid edge
+are clamped into it (ghosts may lie up to 2h outside the tank); particles marked retired go
+to one extra bucket after the last cell that no query visits.
+
+taichi 1.7.4's PrefixSumExecutor runs only on CUDA and Vulkan, so the scan is written here:
+blocks scanned in parallel, the block sums serially, then the block offsets added.
+"""
+
+
+import math
+
+import taichi as ti
+
+
+@ti.func
+def exclusive_scan(counts: ti.template(), starts: ti.template(), block_sums: ti.template(), n: int,
+                   block: ti.template()):
+    """starts[k] = sum(counts[:k]) for k in [0, n]; three top-level passes."""
+    n_blocks = (n + block - 1) // block
+    for b in range(n_blocks):
+        total = 0
+        for k in range(b * block, ti.min((b + 1) * block, n)):
+            starts[k] = total
+            total += counts[k]
+        block_sums[b] = total
+    for _ in range(1):  # one thread: the block sums are few
+        running = 0
+        for b in range(n_blocks):
+            s = block_sums[b]
+            block_sums[b] = running
+            running += s
+        starts[n] = running
+    for k in range(n):
+        starts[k] += block_sums[k // block]
+
+
+@ti.data_oriented
+class NeighbourGrid:
+    """A uniform grid of cells `cell_size` wide over the box [lower, upper] (metres)."""
+
+    def __init__(self, lower, upper, support: float, capacity: int, reach: int = 2):
+        self.dim = len(lower)
+        self.reach = reach  # cells searched on each side: cells are support / reach wide
+        self.span = 2 * reach + 1
+        self.n_rows = self.span ** (self.dim - 1)
+        cell_size = support / reach
+        self.cell_size = float(cell_size)
+        self.lower = tuple(float(v) for v in lower)
+        self.shape = tuple(max(1, math.ceil((hi - lo) / cell_size)) for lo, hi in zip(lower, upper))
+        self.n_cells = math.prod(self.shape)
+        self.retired_cell = self.n_cells  # the extra bucket
+        n_buckets = self.n_cells + 1
+        self.block = max(64, int(math.sqrt(n_buckets)))
+        self.capacity = capacity
+
+        self.cell_count = ti.field(ti.i32, n_buckets)
+        self.cell_start = ti.field(ti.i32, n_buckets + 1)
+        self.block_sums = ti.field(ti.i32, (n_buckets + self.block - 1) // self.block)
+        self.particle_cell = ti.field(ti.i32, capacity)
+        self.particle_rank = ti.field(ti.i32, capacity)
+        self.sorted_id = ti.field(ti.i32, capacity)  # slot k of the sorted order holds particle sorted_id[k]
+
+    def memory_bytes(self) -> int:
+        return 4 * (2 * (self.n_cells + 2) + self.block_sums.shape[0] + 3 * self.capacity)
+
+    @ti.func
+    def cell_coord(self, x):
+        c = ti.Vector.zero(ti.i32, self.dim)
+        for a in ti.static(range(self.dim)):
+            c[a] = ti.min(ti.max(ti.floor((x[a] - self.lower[a]) / self.cell_size, ti.i32), 0), self.shape[a] - 1)
+        return c
+
+    @ti.func
+    def linear(self, c):
+        index = c[self.dim - 1]
+        for a in ti.static(range(self.dim - 2, -1, -1)):
+            index = index * self.shape[a] + c[a]
+        return index
+
+    @ti.func
+    def build(self, positions: ti.template(), tags: ti.template(), retired_tag: ti.template(),
+              keys: ti.template(), n):
+        """Sort particles [0, n) into cells; afterwards sorted_id lists them cell by cell.
+
+        Particles whose tag is `retired_tag` are left out; `keys` orders particles inside a cell.
+        """
+        for c in range(self.n_cells + 1):
+            self.cell_count[c] = 0
+        for i in range(n):
+            cell = self.retired_cell
+            if tags[i] != retired_tag:
+                cell = self.linear(self.cell_coord(positions[i]))
+            self.particle_cell[i] = cell
+            self.particle_rank[i] = ti.atomic_add(self.cell_count[cell], 1)
+        exclusive_scan(self.cell_count, self.cell_start, self.block_sums, self.n_cells + 1, self.block)
+        for i in range(n):
+            self.sorted_id[self.cell_start[self.particle_cell[i]] + self.particle_rank[i]] = i
+        for c in range(self.n_cells):  # insertion sort: cells hold ~(2h/dx)^d particles
+            lo = self.cell_start[c]
+            hi = self.cell_start[c + 1]
+            for k in range(lo + 1, hi):
+                item = self.sorted_id[k]
+                item_key = keys[item]
+                j = k - 1
+                while j >= lo and keys[self.sorted_id[j]] > item_key:
+                    self.sorted_id[j + 1] = self.sorted_id[j]
+                    j -= 1
+                self.sorted_id[j + 1] = item
+
+    @ti.func
+    def row_ranges(self, x):
+        """Slot ranges [start, end) covering the span^d cells around x: one range per row of cells.
+
+        Returns an (n_rows, 2) integer matrix; rows outside the grid come back empty.
+        """
+        base = self.cell_coord(x)
+        ranges = ti.Matrix.zero(ti.i32, self.n_rows, 2)
+        for row in ti.static(range(self.n_rows)):
+            c = base
+            inside = True
+            for a in ti.static(range(1, self.dim)):
+                c[a] = base[a] + (row // self.span ** (a - 1)) % self.span - self.reach
+                if c[a] < 0 or c[a] >= self.shape[a]:
+                    inside = False
+            if inside:
+                first = c
+                last = c
+                first[0] = ti.max(base[0] - self.reach, 0)
+                last[0] = ti.min(base[0] + self.reach, self.shape[0] - 1)
+                ranges[row, 0] = self.cell_start[self.linear(first)]
+                ranges[row, 1] = self.cell_start[self.linear(last) + 1]
+        return ranges

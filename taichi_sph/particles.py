@@ -1,0 +1,76 @@
+"""Particle storage: struct-of-arrays Taichi fields, sized once.
+
+Two orders live side by side:
+
+* the *slot* order: fluid particles in slots [0, n_fluid), ghosts made afresh each step in
+  slots [n_fluid, n_fluid + n_ghost). Fluid state (position, velocity, density) persists here.
+* the *sorted* order, rebuilt each step by the neighbour grid: every particle's attributes
+  gathered cell by cell (suffix `_s`), so the pair loop reads neighbours that sit together
+  in memory. Pressure exists only in this order: it is a function of density (Tait), so it
+  is computed once per step at the gather and never stored in slot order.
+
+Tags say what a slot holds: fluid, a retired fluid particle (left the domain), a ghost of
+the tank, or a ghost of plate face f (PLATE_GHOST + f, faces numbered 2*axis + side).
+A ghost's `source` is the fluid particle it mirrors; a fluid particle's source is itself.
+The within-cell ordering key, source * KEY_STRIDE + ghost kind, is the same from run to run.
+"""
+
+
+import taichi as ti
+
+FLUID = 0
+RETIRED = -1
+TANK_GHOST = 1
+PLATE_GHOST = 2
+
+
+def key_stride(dim: int) -> int:
+    """Room for every ghost kind of one source: tank mirror masks 1..2^d-1, then plate faces."""
+    return 2 ** dim + 2 * dim
+
+
+@ti.data_oriented
+class Particles:
+    def __init__(self, dim: int, n_fluid: int, ghost_capacity: int, real):
+        self.dim = dim
+        self.n_fluid = n_fluid
+        self.ghost_capacity = ghost_capacity
+        self.capacity = n_fluid + ghost_capacity
+        self.real = real
+        vec = ti.types.vector(dim, real)
+        cap = self.capacity
+
+        # slot order
+        self.position = vec.field(shape=cap)
+        self.velocity = vec.field(shape=cap)
+        self.tag = ti.field(ti.i32, cap)
+        self.source = ti.field(ti.i32, cap)
+        self.key = ti.field(ti.i32, cap)
+        # fluid only
+        self.density = ti.field(real, n_fluid)
+        self.density_rate = ti.field(real, n_fluid)
+        self.acceleration = vec.field(shape=n_fluid)
+        # sorted order
+        self.position_s = vec.field(shape=cap)
+        self.velocity_s = vec.field(shape=cap)
+        self.density_s = ti.field(real, cap)
+        self.inv_density_s = ti.field(real, cap)  # the pair loops multiply: no division per pair
+        self.pressure_s = ti.field(real, cap)
+        self.tag_s = ti.field(ti.i32, cap)
+
+        self.ghost_count = ti.field(ti.i32, ())  # may exceed ghost_capacity: then the step is refused
+        self.retired_count = ti.field(ti.i32, ())
+
+    def bytes_per_slot(self) -> int:
+        f = 4 if self.real == ti.f32 else 8
+        d = self.dim
+        slot = f * (2 * d) + 3 * 4 + f * (2 * d + 3) + 4  # slot + sorted arrays
+        return slot
+
+    def memory_bytes(self) -> int:
+        f = 4 if self.real == ti.f32 else 8
+        return self.capacity * self.bytes_per_slot() + self.n_fluid * f * (2 + self.dim)
+
+    @ti.func
+    def n_total(self):
+        return self.n_fluid + ti.min(self.ghost_count[None], self.ghost_capacity)

@@ -1,0 +1,538 @@
+"""Scene files: TOML -> validated, typed `Scene`, and the quantities derived from it.
+
+A scene is a TOML file with the sections below. Every key is declared once, with its type,
+its default, its physical range and what it means; loading refuses an unknown key, a wrong
+type or a non-physical value with a `SceneError` that names the key, the value and what was
+expected. `--set section.key=value` overrides go through the same checks.
+
+    [scene]       name, dim (2 or 3), description
+    [tank]        length (x), width (y, 3D only), water_depth, height (top of the domain)
+    [resolution]  dx, h_over_dx
+    [fluid]       rho0, c0 (m/s, or "brennen"), aeration, gamma, viscosity, gravity, ...
+    [plate]       optional: width, depth (3D), thickness, centre, gap, velocity, velocity_table
+    [time]        end, cfl, shepard_every
+    [boundary]    ghost_pressure ("copy" as the seed, or "hydrostatic")
+    [limits]      blow-up detection: max_density_deviation, min_dt
+    [output]      frame_every
+    [[probes]]    name, position, on_plate
+
+Axes: x (and y in 3D) horizontal, the last axis vertical, the tank floor at 0 and its walls
+at 0 and length (and width).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+class SceneError(ValueError):
+    """A scene file or override that cannot be simulated; the message names the key."""
+
+
+_MISSING = dataclasses.MISSING
+
+
+def key(default: Any = _MISSING, *, doc: str, gt: float | None = None, ge: float | None = None,
+        lt: float | None = None, le: float | None = None, choices: tuple | None = None):
+    """Declare a scene key: its default, its range and what it means (the doc is the error text)."""
+    meta = dict(doc=doc, gt=gt, ge=ge, lt=lt, le=le, choices=choices)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class SceneInfo:
+    name: str = key(doc="a short name for the case")
+    dim: int = key(2, doc="number of dimensions", choices=(2, 3))
+    description: str = key("", doc="what the scene models")
+
+
+@dataclass(frozen=True)
+class Tank:
+    length: float = key(doc="tank length along x (m)", gt=0)
+    water_depth: float = key(doc="still-water depth (m)", gt=0)
+    height: float = key(doc="height of the domain above the floor (m); particles above it are retired", gt=0)
+    width: float | None = key(None, doc="tank width along y (m), 3D scenes only", gt=0)
+
+
+@dataclass(frozen=True)
+class Resolution:
+    dx: float = key(doc="initial particle spacing (m)", gt=0)
+    h_over_dx: float = key(1.3, doc="smoothing length over particle spacing", ge=1.0, le=2.5)
+
+
+@dataclass(frozen=True)
+class Fluid:
+    c0: float | str = key(doc='numerical sound speed (m/s), or "brennen" to derive it from aeration')
+    rho0: float = key(1000.0, doc="reference density (kg/m^3)", gt=0)
+    aeration: float = key(0.0, doc="air volume fraction alpha (0.0078 is 0.78 %)", ge=0, lt=0.3)
+    gamma: float = key(7.0, doc="Tait exponent", gt=1)
+    viscosity: float = key(1e-3, doc="dynamic viscosity mu (Pa s), Morris laminar term", ge=0)
+    gravity: float = key(9.81, doc="gravitational acceleration (m/s^2), acting down the vertical axis", ge=0)
+    mixture_pressure: float = key(1.156e5, doc="pressure p in Brennen's aerated sound speed (Pa)", gt=0)
+    polytropic_k: float = key(1.0, doc="polytropic index k in Brennen's aerated sound speed", gt=0)
+    gas_density: float = key(1.2, doc="air density in Brennen's aerated sound speed (kg/m^3)", gt=0)
+    water_sound_speed: float = key(1480.0, doc='sound speed of pure water, used by c0 = "brennen" at aeration 0 (m/s)', gt=0)
+
+
+@dataclass(frozen=True)
+class Plate:
+    width: float = key(doc="plate width along x (m)", gt=0)
+    thickness: float = key(doc="plate thickness along the vertical (m)", gt=0)
+    depth: float | None = key(None, doc="plate extent along y (m), 3D scenes only", gt=0)
+    centre: tuple[float, ...] | None = key(None, doc="horizontal position of the plate centre (m); default: tank centre")
+    gap: float = key(0.0, doc="initial clearance between the plate's bottom face and the still surface (m)", ge=0)
+    velocity: float = key(4.0, doc="downward impact speed (m/s), constant", ge=0)
+    velocity_table: str = key("", doc="CSV of time_s,velocity_ms (downward); overrides velocity when set")
+
+
+@dataclass(frozen=True)
+class Time:
+    end: float = key(doc="simulated end time (s)", gt=0)
+    cfl: float = key(0.2, doc="Courant number C of the time-step limit", gt=0, le=1.0)
+    shepard_every: int = key(10, doc="apply the Shepard density filter every N steps (0: never)", ge=0)
+
+
+@dataclass(frozen=True)
+class Boundary:
+    ghost_pressure: str = key("copy", doc="ghost pressure: the seed's copy, or copy plus the hydrostatic difference",
+                              choices=("copy", "hydrostatic"))
+
+
+@dataclass(frozen=True)
+class Limits:
+    max_density_deviation: float = key(0.3, doc="largest |rho/rho0 - 1| before the run is stopped as blown up", gt=0)
+    min_dt: float = key(1e-10, doc="smallest time step (s) before the run is stopped as collapsed", gt=0)
+
+
+@dataclass(frozen=True)
+class Output:
+    frame_every: float = key(0.0, doc="simulated seconds between particle frames (0: first and last only)", ge=0)
+    probe_chunk: int = key(256, doc="probe rows kept on the device between writes", ge=1)
+
+
+@dataclass(frozen=True)
+class Probe:
+    name: str = key(doc="probe name, the HDF5 dataset /probes/<name>")
+    position: tuple[float, ...] = key(doc="offset from the plate's bottom-face centre along the horizontal axes "
+                                          "(on_plate), or an absolute position (m)")
+    on_plate: bool = key(False, doc="ride on the plate's bottom face")
+
+
+SECTIONS: dict[str, type] = {
+    "scene": SceneInfo, "tank": Tank, "resolution": Resolution, "fluid": Fluid, "plate": Plate,
+    "time": Time, "boundary": Boundary, "limits": Limits, "output": Output,
+}
+OPTIONAL_SECTIONS = {"plate", "boundary", "limits", "output"}
+
+
+def brennen_sound_speed(alpha: float, p: float, k: float = 1.0, rho_liquid: float = 1000.0,
+                        rho_gas: float = 1.2) -> float:
+    """Sound speed of a bubbly mixture (Brennen 1995): 1/c^2 = alpha/(k p) (rho_l (1-alpha) + rho_g alpha)."""
+    if alpha <= 0:
+        return math.inf
+    return math.sqrt(k * p / (alpha * (rho_liquid * (1 - alpha) + rho_gas * alpha)))
+
+
+@dataclass(frozen=True)
+class VelocityTable:
+    """A downward plate velocity against time, interpolated linearly; constant beyond its ends."""
+    time: np.ndarray
+    velocity: np.ndarray
+
+    def at(self, t: float) -> float:
+        return float(np.interp(t, self.time, self.velocity))
+
+    def displacement(self, t: float) -> float:
+        """Downward travel since t = 0: the exact integral of the piecewise-linear velocity."""
+        ts = np.concatenate(([0.0], self.time[(self.time > 0) & (self.time < t)], [t]))
+        vs = np.interp(ts, self.time, self.velocity)
+        return float(np.sum(0.5 * (vs[1:] + vs[:-1]) * np.diff(ts)))
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene and its derived quantities. Build it with `load` or `from_dict`."""
+    info: SceneInfo
+    tank: Tank
+    resolution: Resolution
+    fluid: Fluid
+    plate: Plate | None
+    time: Time
+    boundary: Boundary
+    limits: Limits
+    output: Output
+    probes: tuple[Probe, ...]
+    text: str = ""
+    source: str = "<scene>"
+    velocity_table: VelocityTable | None = None
+
+    # -- derived quantities ------------------------------------------------------------
+    @property
+    def dim(self) -> int:
+        return self.info.dim
+
+    @property
+    def h(self) -> float:
+        """Smoothing length; the Wendland kernel's support radius is 2h."""
+        return self.resolution.h_over_dx * self.resolution.dx
+
+    @property
+    def c0(self) -> float:
+        if isinstance(self.fluid.c0, str):
+            c = brennen_sound_speed(self.fluid.aeration, self.fluid.mixture_pressure, self.fluid.polytropic_k,
+                                    self.fluid.rho0, self.fluid.gas_density)
+            return self.fluid.water_sound_speed if math.isinf(c) else c
+        return float(self.fluid.c0)
+
+    @property
+    def tank_extent(self) -> tuple[float, ...]:
+        """Horizontal tank sizes (x) or (x, y)."""
+        return (self.tank.length,) if self.dim == 2 else (self.tank.length, self.tank.width)
+
+    @property
+    def lattice_counts(self) -> tuple[int, ...]:
+        """Fluid particles along each axis of the initial block."""
+        sizes = self.tank_extent + (self.tank.water_depth,)
+        return tuple(max(1, round(s / self.resolution.dx)) for s in sizes)
+
+    @property
+    def lattice_spacing(self) -> tuple[float, ...]:
+        """Per-axis spacing: each length divided by its rounded particle count (= dx when it divides)."""
+        sizes = self.tank_extent + (self.tank.water_depth,)
+        return tuple(s / n for s, n in zip(sizes, self.lattice_counts))
+
+    @property
+    def n_fluid(self) -> int:
+        return int(np.prod(self.lattice_counts))
+
+    @property
+    def particle_mass(self) -> float:
+        return self.fluid.rho0 * float(np.prod(self.lattice_spacing))
+
+    @property
+    def acoustic_dt(self) -> float:
+        """The time-step bound C h / c0 at rest (the CFL part of the limit)."""
+        return self.time.cfl * self.h / self.c0
+
+    @property
+    def plate_centre(self) -> tuple[float, ...]:
+        assert self.plate is not None
+        return self.plate.centre if self.plate.centre is not None else tuple(e / 2 for e in self.tank_extent)
+
+    @property
+    def plate_half_size(self) -> tuple[float, ...]:
+        """Half extents of the plate box along every axis, vertical last."""
+        assert self.plate is not None
+        horizontal = (self.plate.width,) if self.dim == 2 else (self.plate.width, self.plate.depth)
+        return tuple(s / 2 for s in horizontal) + (self.plate.thickness / 2,)
+
+    @property
+    def plate_bottom0(self) -> float:
+        assert self.plate is not None
+        return self.tank.water_depth + self.plate.gap
+
+    def plate_velocity(self, t: float) -> float:
+        """Downward plate speed at time t."""
+        if self.plate is None:
+            return 0.0
+        return self.velocity_table.at(t) if self.velocity_table is not None else self.plate.velocity
+
+    def plate_bottom(self, t: float) -> float:
+        """Height of the plate's bottom face at time t (exact for constant and tabulated speeds)."""
+        travel = (self.velocity_table.displacement(t) if self.velocity_table is not None
+                  else self.plate.velocity * t)
+        return self.plate_bottom0 - travel
+
+    def derived(self) -> dict[str, float]:
+        """Derived quantities, as recorded in the output file's attributes."""
+        return dict(h=self.h, particle_mass=self.particle_mass, c0=self.c0, acoustic_dt=self.acoustic_dt,
+                    n_fluid=self.n_fluid, support_radius=2 * self.h)
+
+    def flat(self) -> dict[str, Any]:
+        """All values as {"section.key": value} (probes as probes.<name>.<key>)."""
+        out: dict[str, Any] = {}
+        for section in SECTIONS:
+            obj = getattr(self, "info" if section == "scene" else section)
+            if obj is None:
+                continue
+            for f in dataclasses.fields(obj):
+                value = getattr(obj, f.name)
+                if value is not None:
+                    out[f"{section}.{f.name}"] = value
+        for p in self.probes:
+            out[f"probes.{p.name}.position"] = p.position
+            out[f"probes.{p.name}.on_plate"] = p.on_plate
+        return out
+
+    def fluid_lattice(self) -> np.ndarray:
+        """Initial fluid positions, (n_fluid, dim): a block of cells centred on the lattice, x fastest."""
+        axes = [(np.arange(n) + 0.5) * s for n, s in zip(self.lattice_counts, self.lattice_spacing)]
+        grids = np.meshgrid(*axes, indexing="ij")
+        pos = np.stack([g.ravel(order="F") for g in grids], axis=1)
+        return pos
+
+    def hydrostatic_density(self, height: np.ndarray) -> np.ndarray:
+        """Invert Tait for p = rho0 g (H - z), so a still tank starts in equilibrium."""
+        f = self.fluid
+        p = f.rho0 * f.gravity * (self.tank.water_depth - height)
+        return f.rho0 * (1.0 + p * f.gamma / (f.rho0 * self.c0 ** 2)) ** (1.0 / f.gamma)
+
+
+# -- loading and validation ------------------------------------------------------------
+
+def _expect(meta: dict, annotation: str) -> str:
+    parts = []
+    if "tuple" in annotation:
+        parts.append("a list of numbers")
+    elif "bool" in annotation:
+        parts.append("true or false")
+    elif "int" in annotation and "float" not in annotation:
+        parts.append("an integer")
+    elif "float" in annotation:
+        parts.append("a number")
+    elif "str" in annotation:
+        parts.append("a string")
+    if "str" in annotation and "float" in annotation:
+        parts = ['a number or "brennen"']
+    bounds = [f"{op} {meta[k]:g}" for k, op in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<="))
+              if meta[k] is not None]
+    if bounds:
+        parts.append(" and ".join(bounds))
+    if meta["choices"]:
+        parts = ["one of " + ", ".join(repr(c) for c in meta["choices"])]
+    return " ".join(parts) + f" ({meta['doc']})"
+
+
+def _coerce(where: str, value: Any, f: dataclasses.Field) -> Any:
+    annotation = str(f.type)
+    meta = f.metadata
+    bad = SceneError(f"{where} = {value!r}: expected {_expect(meta, annotation)}")
+    if value is None:
+        return None
+    if "tuple" in annotation:
+        if not isinstance(value, (list, tuple)) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+            raise bad
+        value = tuple(float(v) for v in value)
+        if not all(math.isfinite(v) for v in value):
+            raise bad
+        return value
+    if "str" in annotation and isinstance(value, str):
+        if "float" in annotation and value != "brennen":
+            raise bad
+        if meta["choices"] and value not in meta["choices"]:
+            raise bad
+        return value
+    if "bool" in annotation:
+        if not isinstance(value, bool):
+            raise bad
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise bad
+    if "float" in annotation:
+        value = float(value)
+        if not math.isfinite(value):
+            raise bad
+    elif "int" in annotation:
+        if isinstance(value, float) and not value.is_integer():
+            raise bad
+        value = int(value)
+    else:
+        raise bad
+    for k, ok in (("gt", lambda a, b: a > b), ("ge", lambda a, b: a >= b),
+                  ("lt", lambda a, b: a < b), ("le", lambda a, b: a <= b)):
+        if meta[k] is not None and not ok(value, meta[k]):
+            raise bad
+    if meta["choices"] and value not in meta["choices"]:
+        raise bad
+    return value
+
+
+def _build(cls: type, where: str, table: Any) -> Any:
+    if not isinstance(table, dict):
+        raise SceneError(f"[{where}] must be a table of keys, got {table!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for name in table:
+        if name not in fields:
+            raise SceneError(f"{where}.{name}: unknown key; expected one of {', '.join(fields)}")
+    values = {}
+    for name, f in fields.items():
+        if name in table:
+            values[name] = _coerce(f"{where}.{name}", table[name], f)
+        elif f.default is _MISSING:
+            raise SceneError(f"{where}.{name}: missing; expected {_expect(f.metadata, str(f.type))}")
+    return cls(**values)
+
+
+def parse_override(text: str) -> tuple[str, str, Any]:
+    """'section.key=value' -> (section, key, value); the value is read as TOML, else as a string."""
+    if "=" not in text:
+        raise SceneError(f"--set {text!r}: expected section.key=value")
+    path, raw = text.split("=", 1)
+    parts = path.strip().split(".")
+    if len(parts) != 2 or not all(parts):
+        raise SceneError(f"--set {text!r}: expected section.key=value with one dot, e.g. plate.velocity=5")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return parts[0], parts[1], value
+
+
+def from_dict(raw: dict, overrides: list[str] = (), *, text: str = "", source: str = "<scene>",
+              base_dir: Path | None = None) -> Scene:
+    raw = {k: (dict(v) if isinstance(v, dict) else v) for k, v in raw.items()}
+    for item in overrides:
+        section, name, value = parse_override(item)
+        if section not in SECTIONS:
+            raise SceneError(f"--set {item}: unknown section {section!r}; expected one of {', '.join(SECTIONS)}")
+        fields = {f.name for f in dataclasses.fields(SECTIONS[section])}
+        if name not in fields:
+            raise SceneError(f"--set {item}: unknown key {section}.{name}; expected one of {', '.join(fields)}")
+        raw.setdefault(section, {})[name] = value
+
+    for name in raw:
+        if name not in SECTIONS and name != "probes":
+            raise SceneError(f"[{name}]: unknown section; expected one of {', '.join(list(SECTIONS) + ['probes'])}")
+    parts = {}
+    for name, cls in SECTIONS.items():
+        if name in raw:
+            parts[name] = _build(cls, name, raw[name])
+        elif name in OPTIONAL_SECTIONS:
+            parts[name] = None if name == "plate" else cls()
+        else:
+            raise SceneError(f"[{name}]: missing section")
+    probes_raw = raw.get("probes", [])
+    if not isinstance(probes_raw, list):
+        raise SceneError("probes: expected an array of tables [[probes]]")
+    probes = tuple(_build(Probe, f"probes[{i}]", p) for i, p in enumerate(probes_raw))
+
+    table = None
+    plate = parts["plate"]
+    if plate is not None and plate.velocity_table:
+        table = load_velocity_table(Path(base_dir or ".") / plate.velocity_table, "plate.velocity_table")
+
+    scene = Scene(info=parts["scene"], tank=parts["tank"], resolution=parts["resolution"], fluid=parts["fluid"],
+                  plate=plate, time=parts["time"], boundary=parts["boundary"], limits=parts["limits"],
+                  output=parts["output"], probes=probes, text=text, source=source, velocity_table=table)
+    _check_geometry(scene)
+    return scene
+
+
+def load(path: str | Path, overrides: list[str] = ()) -> Scene:
+    """Read and validate a scene file, applying `--set` overrides."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise SceneError(f"scene {path}: cannot be read ({exc.strerror or exc})") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"scene {path}: not valid TOML ({exc})") from None
+    try:
+        return from_dict(raw, overrides, text=text, source=str(path), base_dir=path.parent)
+    except SceneError as exc:
+        raise SceneError(f"scene {path}: {exc}") from None
+
+
+def load_velocity_table(path: Path, where: str) -> VelocityTable:
+    try:
+        with open(path, newline="") as fh:
+            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    except OSError as exc:
+        raise SceneError(f"{where} = {str(path)!r}: cannot be read ({exc.strerror or exc})") from None
+    if rows and not _is_number(rows[0][0]):
+        rows = rows[1:]  # header
+    try:
+        data = np.array([[float(v) for v in r[:2]] for r in rows], dtype=float)
+    except (ValueError, IndexError):
+        raise SceneError(f"{where} = {str(path)!r}: expected rows of two numbers, time_s,velocity_ms") from None
+    if len(data) < 1:
+        raise SceneError(f"{where} = {str(path)!r}: the table is empty; expected rows of time_s,velocity_ms")
+    if not np.all(np.isfinite(data)):
+        raise SceneError(f"{where} = {str(path)!r}: holds a value that is not finite")
+    if np.any(np.diff(data[:, 0]) <= 0):
+        i = int(np.argmax(np.diff(data[:, 0]) <= 0)) + 1
+        raise SceneError(f"{where} = {str(path)!r}: time is not increasing at row {i + 1} "
+                         f"({data[i - 1, 0]:g} then {data[i, 0]:g})")
+    return VelocityTable(time=data[:, 0].copy(), velocity=data[:, 1].copy())
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
+def _check_geometry(s: Scene) -> None:
+    """Relations between keys that no single key's range can express."""
+    d = s.dim
+    if d == 3 and s.tank.width is None:
+        raise SceneError("tank.width: missing; a 3D scene needs the tank width along y (m)")
+    if d == 2 and s.tank.width is not None:
+        raise SceneError(f"tank.width = {s.tank.width!r}: only 3D scenes have a width; remove it or set scene.dim = 3")
+    if s.tank.water_depth >= s.tank.height:
+        raise SceneError(f"tank.water_depth = {s.tank.water_depth!r}: expected below tank.height = {s.tank.height!r}")
+    smallest = min(s.tank_extent + (s.tank.water_depth,))
+    if 4 * s.h > smallest:
+        raise SceneError(f"resolution.dx = {s.resolution.dx!r}: too coarse for the tank; the smallest water "
+                         f"dimension ({smallest:g} m) must span at least two kernel supports (4 h = {4 * s.h:g} m), "
+                         f"so expected dx <= {smallest / (4 * s.resolution.h_over_dx):g}")
+    if s.c0 <= 0 or not math.isfinite(s.c0):
+        raise SceneError(f"fluid.c0 = {s.fluid.c0!r}: expected a positive sound speed")
+    if s.plate is not None:
+        p = s.plate
+        if d == 3 and p.depth is None:
+            raise SceneError("plate.depth: missing; a 3D plate needs its extent along y (m)")
+        if d == 2 and p.depth is not None:
+            raise SceneError(f"plate.depth = {p.depth!r}: only 3D plates have a depth; remove it")
+        if p.centre is not None and len(p.centre) != d - 1:
+            raise SceneError(f"plate.centre = {list(p.centre)!r}: expected {d - 1} horizontal coordinate(s)")
+        half = s.plate_half_size
+        for axis, (c, hs, extent) in enumerate(zip(s.plate_centre, half, s.tank_extent)):
+            if c - hs < -1e-12 or c + hs > extent + 1e-12:
+                name = "xy"[axis]
+                raise SceneError(f"plate.centre = {list(s.plate_centre)!r}: the plate spans {name} = "
+                                 f"[{c - hs:g}, {c + hs:g}] m, outside the tank [0, {extent:g}] m")
+        top = s.plate_bottom0 + p.thickness
+        if top + 2 * s.h > s.tank.height:
+            raise SceneError(f"plate.gap = {p.gap!r}: the plate top ({top:g} m) plus the kernel support "
+                             f"({2 * s.h:g} m) must stay below tank.height = {s.tank.height!r}")
+    names = [pr.name for pr in s.probes]
+    for pr in s.probes:
+        if names.count(pr.name) > 1:
+            raise SceneError(f"probes: the name {pr.name!r} is used twice")
+        if not pr.name.isidentifier():
+            raise SceneError(f"probes: name {pr.name!r}: expected letters, digits and underscores")
+        if pr.on_plate:
+            if s.plate is None:
+                raise SceneError(f"probes.{pr.name}.on_plate = true: the scene has no [plate]")
+            if len(pr.position) != d - 1:
+                raise SceneError(f"probes.{pr.name}.position = {list(pr.position)!r}: expected {d - 1} offset(s) "
+                                 "from the plate centre along the bottom face")
+            for off, hs in zip(pr.position, s.plate_half_size):
+                if abs(off) > hs + 1e-12:
+                    raise SceneError(f"probes.{pr.name}.position = {list(pr.position)!r}: outside the plate's "
+                                     f"bottom face (half width {hs:g} m)")
+        else:
+            if len(pr.position) != d:
+                raise SceneError(f"probes.{pr.name}.position = {list(pr.position)!r}: expected {d} coordinates")
+            box = s.tank_extent + (s.tank.height,)
+            if any(not (0 <= x <= e) for x, e in zip(pr.position, box)):
+                raise SceneError(f"probes.{pr.name}.position = {list(pr.position)!r}: outside the tank")

@@ -1,0 +1,308 @@
+"""One WCSPH step, and the Simulation that owns the state.
+
+A step, all on the device in one kernel launch (no Python between the passes):
+
+    ghosts -> neighbour grid -> gather -> [Shepard filter, every N steps] -> rates
+           -> probes -> time step -> integrate (+ blow-up checks)
+
+Time stepping is the seed's Euler scheme, with a^n and (d rho/dt)^n from state n:
+
+    u^{n+1} = u^n + a^n dt,   x^{n+1} = x^n + (u^n + u^{n+1}) dt / 2,   rho^{n+1} = rho^n + (d rho/dt)^n dt
+    dt = C min(h / (c0 + max|u|), sqrt(h / max|a|))
+
+The host keeps the simulated time in float64 and hands the plate's height and speed, exact
+functions of time (scene.Scene.plate_bottom), to each step; it reads back dt and the health
+flags, one small transfer per step, and the probe buffer once per chunk of steps.
+"""
+
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+from . import backend
+from .boundary import Boundaries
+from .fluid import FluidModel
+from .grid import NeighbourGrid
+from .particles import FLUID, RETIRED, Particles, key_stride
+from .probes import ProbeSet
+
+# health codes, in the order the checks run
+OK, NOT_FINITE, DENSITY, THROUGH_WALL, INSIDE_PLATE, DT_COLLAPSE, GHOST_OVERFLOW = range(7)
+PROBLEMS = {
+    NOT_FINITE: "a position, velocity or density is not finite (NaN or infinite)",
+    DENSITY: "the density left the allowed band |rho/rho0 - 1| <= limits.max_density_deviation",
+    THROUGH_WALL: "a particle passed through the tank floor or a wall",
+    INSIDE_PLATE: "a particle entered the plate",
+    DT_COLLAPSE: "the time step collapsed below limits.min_dt",
+    GHOST_OVERFLOW: "more ghost particles were needed than were allocated",
+}
+
+
+class BlowUp(RuntimeError):
+    """The run became unphysical; the message says what, when and where."""
+
+    def __init__(self, code: int, step: int, time: float, particle: int, position, detail: str = ""):
+        self.code, self.step, self.time, self.particle, self.position = code, step, time, particle, position
+        where = ""
+        if particle >= 0 and position is not None:
+            where = f", particle {particle} at ({', '.join(f'{v:.4g}' for v in position)}) m"
+        super().__init__(f"blow-up at step {step}, t = {time:.6g} s: {PROBLEMS[code]}{where}{detail}")
+
+
+@dataclass
+class StepInfo:
+    dt: float
+    ghosts: int
+    retired: int
+
+
+def ghost_capacity_for(scene) -> int:
+    """Ghost slots to allocate: twice what the initial state needs at the tank, plus the
+    plate's faces swept by a full kernel support, plus slack; overflow stops the run."""
+    pos = scene.fluid_lattice()
+    support = 2 * scene.h
+    near = np.zeros((len(pos), scene.dim), dtype=bool)
+    for a in range(scene.dim):
+        near[:, a] = pos[:, a] < support
+        if a < scene.dim - 1:
+            near[:, a] |= scene.tank_extent[a] - pos[:, a] < support
+    tank = int(np.sum(2 ** near.sum(axis=1) - 1))
+    plate = 0
+    if scene.plate is not None:
+        half = np.array(scene.plate_half_size)
+        layers = math.ceil(support / scene.resolution.dx) + 1
+        for a in range(scene.dim):
+            face = np.prod([2 * half[b] / scene.resolution.dx + 2 for b in range(scene.dim) if b != a])
+            plate += 2 * int(face) * layers
+    return 2 * tank + 2 * plate + 1024
+
+
+@ti.data_oriented
+class Simulation:
+    """A scene's particles, boundaries and probes on the current Taichi backend.
+
+    `step()` advances one time step; `run(until)` many. Call backend.init() first.
+    """
+
+    def __init__(self, scene, ghost_capacity: int | None = None, grid_reach: int = 2):
+        self.backend = backend.current()
+        self.scene = scene
+        self.dim = scene.dim
+        self.real = ti.f32 if self.backend.fp == 32 else ti.f64
+        self.np_real = np.float32 if self.backend.fp == 32 else np.float64
+
+        cap = ghost_capacity if ghost_capacity is not None else ghost_capacity_for(scene)
+        self.particles = Particles(scene.dim, scene.n_fluid, cap, self.real)
+        support = 2.0 * scene.h
+        lower = (-support,) * scene.dim
+        upper = tuple(e + support for e in scene.tank_extent) + (scene.tank.height + support,)
+        self.grid = NeighbourGrid(lower, upper, support, self.particles.capacity, reach=grid_reach)
+        self.boundaries = Boundaries(scene, self.particles)
+        self.fluid = FluidModel(scene, self.particles, self.grid, self.boundaries)
+        self.probes = ProbeSet.named(scene, self.fluid)
+
+        self.max_speed2 = ti.field(self.real, ())
+        self.max_accel2 = ti.field(self.real, ())
+        self.dt_field = ti.field(self.real, ())
+        self.health = ti.field(ti.i32, 4)  # code, particle, flags raised, unused
+
+        self.has_plate = scene.plate is not None
+        self.walls = tuple(scene.tank_extent)
+        self.domain_top = scene.tank.height
+        self.cfl = scene.time.cfl
+        self.h = scene.h
+        self.c0 = scene.c0
+        self.min_dt = scene.limits.min_dt
+        self.max_density_deviation = scene.limits.max_density_deviation
+        self.rho0 = scene.fluid.rho0
+        self.shepard_every = scene.time.shepard_every
+
+        self.time = 0.0
+        self.step_count = 0
+        self.probe_rows = 0  # rows filled in the probe buffer since the last flush
+        self.probe_times: list[float] = []
+        self.reset()
+
+    # -- state ----------------------------------------------------------------------------
+    def reset(self) -> None:
+        """The scene's initial state: the lattice at rest with hydrostatic densities."""
+        s = self.scene
+        pos = s.fluid_lattice()
+        rho = s.hydrostatic_density(pos[:, -1])
+        self.set_state(pos, np.zeros_like(pos), rho, np.full(len(pos), FLUID, dtype=np.int32), time=0.0, step=0)
+
+    def set_state(self, position, velocity, density, tag, time: float, step: int) -> None:
+        p = self.particles
+        n, cap = p.n_fluid, p.capacity
+        full = np.zeros((cap, self.dim), dtype=self.np_real)
+        full[:n] = position
+        p.position.from_numpy(full)
+        full[:] = 0
+        full[:n] = velocity
+        p.velocity.from_numpy(full)
+        p.density.from_numpy(np.asarray(density, dtype=self.np_real))
+        tags = np.full(cap, RETIRED, dtype=np.int32)
+        tags[:n] = tag
+        p.tag.from_numpy(tags)
+        ids = np.arange(cap, dtype=np.int32)
+        p.source.from_numpy(ids)
+        p.key.from_numpy(ids * key_stride(self.dim))
+        p.retired_count[None] = int(np.sum(np.asarray(tag) == RETIRED))
+        self.health.from_numpy(np.zeros(4, dtype=np.int32))
+        self.time = float(time)
+        self.step_count = int(step)
+        self.probe_rows = 0
+        self.probe_times = []
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Fluid state in slot order (what a checkpoint must hold to resume bit for bit)."""
+        p = self.particles
+        n = p.n_fluid
+        return dict(position=p.position.to_numpy()[:n], velocity=p.velocity.to_numpy()[:n],
+                    density=p.density.to_numpy(), tag=p.tag.to_numpy()[:n])
+
+    def frame(self) -> dict[str, np.ndarray]:
+        """Fluid particles for output: position, velocity, density, pressure (Pa gauge), active."""
+        st = self.state()
+        f = self.scene.fluid
+        rho = st["density"].astype(float)
+        pressure = self.scene.c0 ** 2 * f.rho0 / f.gamma * ((rho / f.rho0) ** f.gamma - 1.0)
+        return dict(position=st["position"], velocity=st["velocity"], density=st["density"],
+                    pressure=pressure.astype(self.np_real), active=(st["tag"] == FLUID).astype(np.uint8))
+
+    # -- the step ---------------------------------------------------------------------------
+    @ti.func
+    def flag(self, code, particle):
+        if ti.atomic_add(self.health[2], 1) == 0:
+            self.health[0] = code
+            self.health[1] = particle
+
+    @ti.func
+    def choose_dt(self):
+        for _ in range(1):
+            speed = ti.sqrt(self.max_speed2[None])
+            accel = ti.sqrt(self.max_accel2[None])
+            dt = self.h / (self.c0 + speed)
+            if accel > 0.0:
+                dt = ti.min(dt, ti.sqrt(self.h / accel))
+            dt *= self.cfl
+            if dt < self.min_dt:
+                self.flag(DT_COLLAPSE, -1)
+            if self.particles.ghost_count[None] > self.particles.ghost_capacity:
+                self.flag(GHOST_OVERFLOW, -1)
+            self.dt_field[None] = dt
+
+    @ti.func
+    def integrate(self, plate_bottom, plate_speed):
+        p = self.particles
+        dt = self.dt_field[None]
+        lo, hi = self.fluid.plate_box_or_empty(plate_bottom)
+        for i in range(p.n_fluid):
+            if p.tag[i] == FLUID:
+                u0 = p.velocity[i]
+                u1 = u0 + p.acceleration[i] * dt
+                x = p.position[i] + 0.5 * (u0 + u1) * dt
+                rho = p.density[i] + p.density_rate[i] * dt
+                finite = rho == rho and ti.abs(rho) < 1e30
+                for a in ti.static(range(self.dim)):
+                    finite = finite and x[a] == x[a] and ti.abs(x[a]) < 1e30 and u1[a] == u1[a]
+                if not finite:
+                    self.flag(NOT_FINITE, i)
+                elif ti.abs(rho / self.rho0 - 1.0) > self.max_density_deviation:
+                    self.flag(DENSITY, i)
+                else:
+                    x, u1, through = self.boundaries.keep_out_of_tank_walls(x, u1)
+                    if through:
+                        self.flag(THROUGH_WALL, i)
+                    if ti.static(self.has_plate):
+                        x, u1, entered = self.boundaries.keep_out_of_plate(x, u1, lo, hi, plate_speed)
+                        if entered:
+                            self.flag(INSIDE_PLATE, i)
+                    if x[self.dim - 1] > self.domain_top:  # splash out of the domain: retire it
+                        p.tag[i] = RETIRED
+                        ti.atomic_add(p.retired_count[None], 1)
+                p.velocity[i] = u1
+                p.position[i] = x
+                p.density[i] = rho
+
+    @ti.func
+    def prepare(self, plate_bottom, plate_speed, plate_accel):
+        """Ghosts, grid and gather for the current state (shared by the step and the renderer)."""
+        self.boundaries.make_ghosts(plate_bottom, plate_speed)
+        self.grid.build(self.particles.position, self.particles.tag, RETIRED, self.particles.key,
+                        self.particles.n_total())
+        self.fluid.gather(plate_accel)
+
+    @ti.kernel
+    def _step(self, plate_bottom: float, plate_speed: float, plate_accel: float, probe_row: ti.i32,
+              shepard: ti.template()):
+        for _ in range(1):
+            self.max_speed2[None] = 0.0
+            self.max_accel2[None] = 0.0
+        self.prepare(plate_bottom, plate_speed, plate_accel)
+        if ti.static(shepard):
+            self.fluid.shepard(plate_bottom)
+            self.fluid.gather_density(plate_accel)
+        self.fluid.rates(plate_bottom, self.max_speed2, self.max_accel2)
+        if ti.static(self.probes.n > 0):
+            self.probes.sample(probe_row, plate_bottom)
+        self.choose_dt()
+        self.integrate(plate_bottom, plate_speed)
+
+    @ti.kernel
+    def _prepare(self, plate_bottom: float, plate_speed: float, plate_accel: float):
+        self.prepare(plate_bottom, plate_speed, plate_accel)
+
+    def plate_motion(self, t: float) -> tuple[float, float, float]:
+        """(bottom height, downward speed, downward acceleration) of the plate at time t."""
+        s = self.scene
+        if s.plate is None:
+            return 0.0, 0.0, 0.0
+        accel = 0.0
+        if s.velocity_table is not None:
+            eps = 1e-7
+            accel = (s.plate_velocity(t + eps) - s.plate_velocity(max(t - eps, 0.0))) / (t + eps - max(t - eps, 0.0))
+        return s.plate_bottom(t), s.plate_velocity(t), accel
+
+    def prepare_sorted(self) -> None:
+        """Rebuild ghosts, grid and sorted arrays for the current state (renderer, probes)."""
+        self._prepare(*self.plate_motion(self.time))
+
+    def step(self) -> StepInfo:
+        """Advance one time step; raise BlowUp if the new state is unphysical."""
+        shepard = self.shepard_every > 0 and self.step_count > 0 and self.step_count % self.shepard_every == 0
+        if self.probe_rows == self.probes.chunk:
+            raise RuntimeError("probe buffer full: call take_probe_rows() every `chunk` steps")
+        self._step(*self.plate_motion(self.time), self.probe_rows, bool(shepard))
+        self.probe_times.append(self.time)
+        self.probe_rows += 1
+        health = self.health.to_numpy()
+        dt = float(self.dt_field[None])
+        if health[2]:
+            code, particle = int(health[0]), int(health[1])
+            position = self.particles.position.to_numpy()[particle] if particle >= 0 else None
+            detail = ""
+            if code == GHOST_OVERFLOW:
+                detail = (f" ({int(self.particles.ghost_count[None])} needed, "
+                          f"{self.particles.ghost_capacity} allocated)")
+            raise BlowUp(code, self.step_count, self.time, particle, position, detail)
+        self.time += dt
+        self.step_count += 1
+        return StepInfo(dt=dt, ghosts=0, retired=0)
+
+    def take_probe_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """Probe samples since the last call: times (n,) and pressures (n, n_probes)."""
+        rows = self.probe_rows
+        values = self.probes.buffer.to_numpy()[:rows, : self.probes.n].astype(float) if rows else \
+            np.zeros((0, self.probes.n))
+        times = np.array(self.probe_times, dtype=float)
+        self.probe_rows = 0
+        self.probe_times = []
+        return times, values
+
+    def counts(self) -> dict[str, int]:
+        return dict(fluid=self.particles.n_fluid, ghosts=int(self.particles.ghost_count[None]),
+                    retired=int(self.particles.retired_count[None]))

@@ -1,0 +1,191 @@
+"""Tests of taichi_sph.analysis on synthetic series whose answers are worked out by hand."""
+
+import numpy as np
+import pytest
+
+from taichi_sph import analysis
+
+P = 2.0e5  # Pa
+
+
+def triangle(n_per_ms: int = 1):
+    """0 until 20 ms, linear rise to P at 30 ms (T1 = 10 ms), linear fall to 0 at 60 ms
+    (T2 = 30 ms), 0 until 100 ms; knees on samples, built from integers so it is exact."""
+    i = np.arange(100 * n_per_ms + 1)
+    ms = i / n_per_ms
+    p = np.clip(np.where(ms <= 30, P * (ms - 20) / 10, P * (60 - ms) / 30), 0, None)
+    return ms * 1e-3, p
+
+
+# --------------------------------------------------------------------------- peaks and pulses
+
+
+def test_find_peak_triangle_and_ties():
+    t, p = triangle()
+    peak = analysis.find_peak(t, p)
+    assert (peak.index, peak.time, peak.value) == (30, 0.030, P)
+    assert analysis.find_peak([0, 1, 2, 3], [0, 3, 1, 3]).index == 1  # first on ties
+
+
+def test_triangle_bounds_and_impulse():
+    t, p = triangle()
+    f = 0.1
+    # Rise P (t - 20 ms)/T1 crosses f P at 20 + f T1 = 21 ms; fall crosses at 30 + (1 - f) T2 = 57 ms.
+    assert analysis.pulse_bounds(t, p, 30, f) == pytest.approx((0.021, 0.057), rel=1e-12)
+    imp = analysis.pressure_impulse(t, p, f)
+    assert imp.rise_time == pytest.approx(0.009, rel=1e-9)  # (1 - f) T1
+    assert imp.fall_time == pytest.approx(0.027, rel=1e-9)  # (1 - f) T2
+    # seed = 0.5 P (1 - f)(T1 + T2) = 0.5 * 2e5 * 0.9 * 0.04 = 3600 Pa s
+    assert imp.seed == pytest.approx(3600.0, rel=1e-9)
+    # integral = triangle area 0.5 P (T1 + T2) = 4000 less two tails 0.5 P f^2 T: 4000 (1 - f^2)
+    assert imp.integral == pytest.approx(3960.0, rel=1e-9)
+
+
+def test_pulse_bounds_other_threshold_and_open_ends():
+    t, p = triangle()
+    # f = 0.5: 20 + 5 = 25 ms and 30 + 15 = 45 ms.
+    assert analysis.pulse_bounds(t, p, 30, 0.5) == pytest.approx((0.025, 0.045), rel=1e-12)
+    # Falls from the first sample: left end is t[0]; 8 -> 4 crosses 5 at 1 + 3/4.
+    assert analysis.pulse_bounds([0, 1, 2, 3], [10, 8, 4, 0], 0, 0.5) == (0.0, 1.75)
+    # 2 -> 8 crosses 5 at 0.5; still above the threshold at the last sample: right end t[-1].
+    assert analysis.pulse_bounds([0, 1, 2, 3], [2, 8, 10, 9], 2, 0.5) == (0.5, 3.0)
+
+
+def test_noisy_triangle():
+    t, p = triangle(n_per_ms=10)  # dt = 0.1 ms
+    rng = np.random.default_rng(12345)
+    noisy = p + rng.normal(0.0, 0.005 * P, p.size)  # 0.5 % of the peak
+    dt = t[1] - t[0]
+    assert abs(analysis.find_peak(t, noisy).time - 0.030) <= dt * (1 + 1e-9)
+    imp = analysis.pressure_impulse(t, noisy, 0.1)
+    assert imp.seed == pytest.approx(3600.0, rel=0.02)
+    assert imp.integral == pytest.approx(3960.0, rel=0.01)
+
+
+def test_first_peak_time():
+    t = np.linspace(0.0, 0.06, 61)  # 1 ms
+    knots_t = [0.0, 0.010, 0.020, 0.030, 0.040, 0.050, 0.060]
+    knots_p = [0.0, 0.3, 0.0, 0.8, 0.1, 1.0, 0.0]  # bump, first big peak, global max
+    p = P * np.interp(t, knots_t, knots_p)
+    assert analysis.first_peak_time(t, p, 0.5) == pytest.approx(0.030)
+    assert analysis.first_peak_time(t, p, 0.2) == pytest.approx(0.010)
+    assert analysis.first_peak_time(t, p, 0.9) == pytest.approx(0.050)
+    # A plateau counts at its first sample; the last sample counts when it is the global max.
+    assert analysis.first_peak_time([0, 1, 2, 3, 4], [0, 5, 5, 5, 0]) == 1.0
+    assert analysis.first_peak_time([0, 1, 2, 3], [0, 1, 2, 3]) == 3.0
+    assert analysis.first_peak_time([0, 1, 2, 3], [3, 1, 0, 2]) == 0.0
+
+
+def test_contact_time_interpolates():
+    t, p = [0.0, 1.0, 2.0], [0.0, 100.0, 300.0]
+    assert analysis.contact_time(t, p, 200.0) == 1.5
+    assert analysis.contact_time(t, p, 100.0) == 1.0
+    assert analysis.contact_time(t, p, -5.0) == 0.0
+    with pytest.raises(ValueError, match="500"):
+        analysis.contact_time(t, p, 500.0)
+
+
+# --------------------------------------------------------------------------- acoustic phase
+
+RHO0, C0, V, HALF = 1000.0, 350.0, 5.0, 0.125
+THEORY = 1.8e6  # rho0 c0 V + 2 rho0 V^2 = 1.75e6 + 5e4 Pa
+DURATION = HALF / C0  # 0.125 / 350 s
+
+
+def plateau(dt=1e-5):
+    """0 Pa, then a step (over 1e-12 s) at t = 50 dt to exactly the theory value."""
+    t = np.arange(201) * dt
+    p = np.where(np.arange(201) >= 50, THEORY, 0.0)
+    t[49] = t[50] - 1e-12
+    return t, p
+
+
+def test_acoustic_theory():
+    assert analysis.acoustic_theory(RHO0, C0, V) == pytest.approx(THEORY, rel=1e-12)
+
+
+def test_acoustic_plateau_matches_theory():
+    t, p = plateau()
+    chk = analysis.acoustic_check(t, p, RHO0, C0, V, HALF)
+    assert chk.t_contact == pytest.approx(5e-4, abs=1e-11)
+    assert chk.t_relief == pytest.approx(chk.t_contact + DURATION, rel=1e-12)
+    assert chk.theory == pytest.approx(THEORY, rel=1e-12)
+    assert chk.ratio == pytest.approx(1.0, abs=1e-6)
+    assert chk.overshoot == pytest.approx(1.0, abs=1e-6)
+
+
+def test_acoustic_spike_overshoot():
+    dt = 1e-5
+    t, p = plateau(dt)
+    p[60] = 1.5 * THEORY  # one sample inside the window
+    chk = analysis.acoustic_check(t, p, RHO0, C0, V, HALF)
+    # The spike adds a triangle of height 0.5 THEORY and base 2 dt: mean = THEORY (1 + 0.5 dt/D),
+    # dt/D = 1e-5 * 350 / 0.125 = 0.028, so mean = 1.014 THEORY and overshoot = 1.5 / 1.014.
+    assert chk.peak == 1.5 * THEORY
+    assert chk.mean == pytest.approx(1.014 * THEORY, rel=1e-6)
+    assert chk.overshoot == pytest.approx(1.5 / 1.014, rel=1e-6)
+
+
+def test_acoustic_window_errors():
+    t = np.arange(201) * 2e-4  # window of 0.36 ms holds one sample
+    p = np.where(np.arange(201) >= 50, THEORY, 0.0)
+    with pytest.raises(ValueError, match="too coarsely"):
+        analysis.acoustic_check(t, p, RHO0, C0, V, HALF)
+    t, p = plateau()
+    with pytest.raises(ValueError, match="past the end"):
+        analysis.acoustic_check(t[:70], p[:70], RHO0, C0, V, HALF)
+    with pytest.raises(ValueError, match="level"):
+        analysis.acoustic_check(t, 0.01 * p, RHO0, C0, V, HALF)
+
+
+def test_relative_error():
+    assert analysis.relative_error(110.0, 100.0) == pytest.approx(0.1)
+    assert analysis.relative_error(-90.0, -100.0) == pytest.approx(-0.1)
+    with pytest.raises(ValueError, match="reference is 0"):
+        analysis.relative_error(1.0, 0.0)
+
+
+# --------------------------------------------------------------------------- validation
+
+SERIES_FUNCTIONS = {
+    "find_peak": lambda t, p: analysis.find_peak(t, p),
+    "pulse_bounds": lambda t, p: analysis.pulse_bounds(t, p, 0),
+    "pressure_impulse": lambda t, p: analysis.pressure_impulse(t, p),
+    "first_peak_time": lambda t, p: analysis.first_peak_time(t, p),
+    "contact_time": lambda t, p: analysis.contact_time(t, p, 0.5),
+    "acoustic_check": lambda t, p: analysis.acoustic_check(t, p, RHO0, C0, V, HALF),
+}
+BAD_SERIES = {
+    "same length": ([0.0, 1.0, 2.0], [1.0, 2.0]),
+    "at least 2 samples": ([0.0], [1.0]),
+    "strictly increasing": ([0.0, 1.0, 1.0], [1.0, 2.0, 1.0]),
+    "t contains non-finite": ([0.0, np.nan, 2.0], [1.0, 2.0, 1.0]),
+    "p contains non-finite": ([0.0, 1.0, 2.0], [1.0, np.inf, 1.0]),
+    "1-D": ([[0.0, 1.0]], [[1.0, 2.0]]),
+}
+
+
+@pytest.mark.parametrize("fn", SERIES_FUNCTIONS.values(), ids=SERIES_FUNCTIONS.keys())
+@pytest.mark.parametrize("problem", BAD_SERIES.keys())
+def test_series_validation(fn, problem):
+    t, p = BAD_SERIES[problem]
+    with pytest.raises(ValueError, match=problem):
+        fn(t, p)
+
+
+def test_parameter_validation():
+    t, p = triangle()
+    with pytest.raises(ValueError, match="threshold_fraction"):
+        analysis.pulse_bounds(t, p, 30, 1.0)
+    with pytest.raises(ValueError, match="peak_index"):
+        analysis.pulse_bounds(t, p, len(p))
+    with pytest.raises(ValueError, match="peak value"):
+        analysis.pulse_bounds(t, p, 0)
+    with pytest.raises(ValueError, match="fraction"):
+        analysis.first_peak_time(t, p, 0.0)
+    with pytest.raises(ValueError, match="global maximum"):
+        analysis.first_peak_time(t, -p)
+    with pytest.raises(ValueError, match="c0"):
+        analysis.acoustic_theory(RHO0, 0.0, V)
+    with pytest.raises(ValueError, match="half_width"):
+        analysis.acoustic_check(t, p, RHO0, C0, V, -1.0)
