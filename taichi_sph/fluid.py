@@ -12,6 +12,11 @@ Equations (DESIGN.md section 1; sums over fluid and ghost neighbours j visible f
     p(x)  =  sum_j p_j V_j W(x - x_j) / sum_j V_j W(x - x_j),  V_j = m / rho_j        (probes)
 
 with mu_i = rho_i nu and nu = viscosity / rho0. All particles share one mass m.
+
+Optional, off unless a scene asks (compiled out when off):
+    Monaghan (1992) artificial viscosity, alpha = fluid.artificial_viscosity:
+    d u_i / dt -= sum_j m Pi_ij grad_i W_ij,  Pi_ij = -alpha c0 mu_ij / rho_bar_ij for u_ij . x_ij < 0,
+    mu_ij = h u_ij . x_ij / (r^2 + 0.01 h^2)
 Both rates come from one sweep over the neighbours: they depend only on state n (Euler).
 """
 
@@ -35,6 +40,8 @@ class FluidModel:
         self.tait_b = scene.c0 ** 2 * f.rho0 / f.gamma
         self.nu = f.viscosity / f.rho0
         self.viscous = f.viscosity > 0
+        self.alpha = f.artificial_viscosity
+        self.c0 = scene.c0
         self.gravity = f.gravity
         self.h = scene.h
         self.a_d = normalisation(scene.dim, scene.h)
@@ -118,9 +125,10 @@ class FluidModel:
                     near = self.bnd.near_plate(xi, lo, hi)
                 drho = 0.0
                 acc = ti.Vector.zero(self.p.real, self.dim)
-                ranges = self.grid.row_ranges(xi)
+                base = self.grid.cell_coord(xi)
                 for row in ti.static(range(self.grid.n_rows)):
-                    for j in range(ranges[row, 0], ranges[row, 1]):
+                    span = self.grid.row_range(base, row)
+                    for j in range(span[0], span[1]):
                         x_ij = xi - self.p.position_s[j]
                         r2 = x_ij.dot(x_ij)
                         if r2 < self.support2 and j != k:
@@ -136,6 +144,12 @@ class FluidModel:
                                 acc -= ((p_i + self.p.pressure_s[j]) * inv_rho_i * inv_rho_j * f) * x_ij
                                 if ti.static(self.viscous):  # mu_i + mu_j = nu (rho_i + rho_j)
                                     acc += (self.nu * (inv_rho_i + inv_rho_j) * f * r2 / (r2 + self.eta2)) * u_ij
+                                if ti.static(self.alpha > 0):
+                                    approach = u_ij.dot(x_ij)
+                                    if approach < 0.0:
+                                        mu = self.h * approach / (r2 + self.eta2)
+                                        rho_bar = 0.5 * (self.p.density_s[k] + self.p.density_s[j])
+                                        acc += (self.alpha * self.c0 * mu / rho_bar * f) * x_ij
                 acc = acc * self.mass + g
                 i = self.grid.sorted_id[k]
                 self.p.density_rate[i] = drho * self.mass
@@ -156,9 +170,10 @@ class FluidModel:
                     near = self.bnd.near_plate(xi, lo, hi)
                 kernel_sum = w0
                 volume_sum = w0 * self.p.inv_density_s[k]
-                ranges = self.grid.row_ranges(xi)
+                base = self.grid.cell_coord(xi)
                 for row in ti.static(range(self.grid.n_rows)):
-                    for j in range(ranges[row, 0], ranges[row, 1]):
+                    span = self.grid.row_range(base, row)
+                    for j in range(span[0], span[1]):
                         x_ij = xi - self.p.position_s[j]
                         r2 = x_ij.dot(x_ij)
                         if r2 < self.support2 and j != k:
@@ -181,9 +196,10 @@ class FluidModel:
         lo, hi = self.plate_box_or_empty(plate_bottom)
         weighted = 0.0
         volume_sum = 0.0
-        ranges = self.grid.row_ranges(x)
+        base = self.grid.cell_coord(x)
         for row in ti.static(range(self.grid.n_rows)):
-            for j in range(ranges[row, 0], ranges[row, 1]):
+            span = self.grid.row_range(base, row)
+            for j in range(span[0], span[1]):
                 x_j = self.p.position_s[j]
                 d = x - x_j
                 r2 = d.dot(d)

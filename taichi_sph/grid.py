@@ -122,25 +122,25 @@ class NeighbourGrid:
                 self.sorted_id[j + 1] = item
 
     @ti.func
-    def row_ranges(self, x):
-        """Slot ranges [start, end) covering the span^d cells around x: one range per row of cells.
+    def row_range(self, base, row: ti.template()):
+        """Slot range [start, end) of one row of cells around cell `base`: the cells
+        base + (-reach..reach, offsets of `row` on the other axes). Empty outside the grid.
 
-        Returns an (n_rows, 2) integer matrix; rows outside the grid come back empty.
-        """
-        base = self.cell_coord(x)
-        ranges = ti.Matrix.zero(ti.i32, self.n_rows, 2)
-        for row in ti.static(range(self.n_rows)):
-            c = base
-            inside = True
-            for a in ti.static(range(1, self.dim)):
-                c[a] = base[a] + (row // self.span ** (a - 1)) % self.span - self.reach
-                if c[a] < 0 or c[a] >= self.shape[a]:
-                    inside = False
-            if inside:
-                first = c
-                last = c
-                first[0] = ti.max(base[0] - self.reach, 0)
-                last[0] = ti.min(base[0] + self.reach, self.shape[0] - 1)
-                ranges[row, 0] = self.cell_start[self.linear(first)]
-                ranges[row, 1] = self.cell_start[self.linear(last) + 1]
-        return ranges
+        Callers loop `for row in ti.static(range(grid.n_rows))`, so each row is unrolled.
+        (A single function returning all rows as a local matrix miscompiles on vulkan.)"""
+        c = base
+        inside = True
+        for a in ti.static(range(1, self.dim)):
+            c[a] = base[a] + (row // self.span ** (a - 1)) % self.span - self.reach
+            if c[a] < 0 or c[a] >= self.shape[a]:
+                inside = False
+        start = 0
+        end = 0
+        if inside:
+            first = c
+            last = c
+            first[0] = ti.max(base[0] - self.reach, 0)
+            last[0] = ti.min(base[0] + self.reach, self.shape[0] - 1)
+            start = self.cell_start[self.linear(first)]
+            end = self.cell_start[self.linear(last) + 1]
+        return ti.Vector([start, end])

@@ -81,6 +81,8 @@ class Fluid:
     gamma: float = key(7.0, doc="Tait exponent", gt=1)
     viscosity: float = key(1e-3, doc="dynamic viscosity mu (Pa s), Morris laminar term", ge=0)
     gravity: float = key(9.81, doc="gravitational acceleration (m/s^2), acting down the vertical axis", ge=0)
+    artificial_viscosity: float = key(0.0, doc="Monaghan artificial viscosity alpha (0: off, as in the seed)",
+                                      ge=0, le=1.0)
     mixture_pressure: float = key(1.156e5, doc="pressure p in Brennen's aerated sound speed (Pa)", gt=0)
     polytropic_k: float = key(1.0, doc="polytropic index k in Brennen's aerated sound speed", gt=0)
     gas_density: float = key(1.2, doc="air density in Brennen's aerated sound speed (kg/m^3)", gt=0)
@@ -458,8 +460,10 @@ def load_velocity_table(path: Path, where: str) -> VelocityTable:
     if rows and not _is_number(rows[0][0]):
         rows = rows[1:]  # header
     try:
+        if any(len(r) < 2 for r in rows):
+            raise ValueError
         data = np.array([[float(v) for v in r[:2]] for r in rows], dtype=float)
-    except (ValueError, IndexError):
+    except ValueError:
         raise SceneError(f"{where} = {str(path)!r}: expected rows of two numbers, time_s,velocity_ms") from None
     if len(data) < 1:
         raise SceneError(f"{where} = {str(path)!r}: the table is empty; expected rows of time_s,velocity_ms")

@@ -1,0 +1,138 @@
+"""Command line: taichi-sph run | report (and the renderer's, benchmark's commands as they land).
+
+Every user error (bad scene, bad value, missing backend, unwritable output) ends with one
+line on stderr naming the problem and exit status 2, never a traceback. A run that blows up
+exits 3 with the reason (also recorded in the file); an interrupted run exits 130.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from . import __version__
+
+EXIT_USAGE = 2
+EXIT_BLOWUP = 3
+EXIT_INTERRUPTED = 130
+
+
+class UsageError(Exception):
+    pass
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="taichi-sph", description="WCSPH flat-plate slamming in Taichi")
+    p.add_argument("--version", action="version", version=f"taichi-sph {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def backend_args(q):
+        q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
+        q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
+
+    run = sub.add_parser("run", help="simulate a scene and write an HDF5 file")
+    run.add_argument("scene", nargs="?", help="scene TOML file (not needed with --resume)")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scene key, e.g. --set plate.velocity=5 (repeatable)")
+    backend_args(run)
+    run.add_argument("--out", help="output HDF5 file (default renders/<scene name>.h5)")
+    run.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    run.add_argument("--resume", metavar="FILE.h5", help="continue a run from its last checkpoint")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    rep = sub.add_parser("report", help="peak pressures and impulses of a run file")
+    rep.add_argument("file", help="HDF5 run file")
+    rep.add_argument("--json", action="store_true", help="machine-readable output")
+    rep.add_argument("--threshold", type=float, default=0.1,
+                     help="pulse bounds at this fraction of the peak (default 0.1)")
+    return p
+
+
+def _fp(text: str) -> int:
+    if text not in ("32", "64"):
+        raise UsageError(f"--fp {text}: expected 32 or 64")
+    return int(text)
+
+
+def cmd_run(args) -> int:
+    from . import backend, scene as scene_mod
+    from .io import OutputError, check_writable, read_run
+    from .runner import Interrupted, run
+    from .solver import BlowUp
+
+    overrides = list(args.set)
+    if args.resume:
+        if args.scene or overrides:
+            raise UsageError("--resume takes the scene and overrides from the file; give no SCENE or --set")
+        run_file = read_run(args.resume)
+        if run_file.attrs.get("status") == "complete":
+            raise UsageError(f"--resume {args.resume}: the run is already complete")
+        overrides = json.loads(run_file.attrs.get("overrides", "[]"))
+        source = run_file.scene_values.get("source") or run_file.attrs.get("scene_source")
+        scene = scene_mod.from_dict(scene_mod.tomllib.loads(run_file.scene_text), overrides,
+                                    text=run_file.scene_text, source=str(source),
+                                    base_dir=Path(str(source)).parent if source else None)
+        out = Path(args.resume)
+        arch, fp = run_file.attrs["arch"], int(run_file.attrs["fp"])
+    else:
+        if not args.scene:
+            raise UsageError("run: give a scene file (e.g. scenes/plate2d.toml) or --resume FILE.h5")
+        scene = scene_mod.load(args.scene, overrides)
+        out = Path(args.out) if args.out else Path("renders") / f"{scene.info.name}.h5"
+        arch, fp = args.arch, _fp(args.fp)
+        check_writable(out, args.force)
+    backend.init(arch, fp)
+    try:
+        summary = run(scene, out, force=args.force, resume=bool(args.resume), progress=not args.quiet,
+                      overrides=overrides)
+    except BlowUp as exc:
+        print(f"taichi-sph: {exc}", file=sys.stderr)
+        print(f"taichi-sph: {out} holds everything up to step {exc.step} and records the reason", file=sys.stderr)
+        return EXIT_BLOWUP
+    except Interrupted as exc:
+        print(f"taichi-sph: interrupted ({exc})", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print("\n".join(summary.lines()))
+    return 0
+
+
+def cmd_report(args) -> int:
+    from .io import read_run, to_json
+    from .report import probe_report
+
+    run_file = read_run(args.file)
+    rows = probe_report(run_file, threshold_fraction=args.threshold)
+    if args.json:
+        print(to_json(dict(file=str(args.file), status=run_file.attrs.get("status"), probes=rows)))
+        return 0
+    print(f"{args.file}: {run_file.attrs.get('status')}, {len(run_file.time)} probe samples")
+    print(f"{'probe':>10} {'peak (bar)':>11} {'t_peak (s)':>11} {'seed impulse (Pa s)':>20} {'integral (Pa s)':>16}")
+    for r in rows:
+        print(f"{r['probe']:>10} {r['peak_pa'] / 1e5:11.4f} {r['peak_time']:11.6f} "
+              f"{r['impulse_seed_pa_s']:20.3f} {r['impulse_integral_pa_s']:16.3f}")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "report": cmd_report}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from .backend import BackendError
+    from .io import OutputError
+    from .scene import SceneError
+
+    try:
+        code = COMMANDS[args.command](args)
+    except (SceneError, BackendError, OutputError, UsageError) as exc:
+        print(f"taichi-sph: error: {exc}", file=sys.stderr)
+        code = EXIT_USAGE
+    if code:
+        raise SystemExit(code)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,40 @@
+"""Shared fixtures: backends to parametrise over, and small scenes.
+
+cpu always runs; vulkan runs where a Vulkan driver is (CI installs Mesa's lavapipe);
+cuda and metal are skipped with the reason when absent.
+"""
+
+from pathlib import Path
+
+import pytest
+
+from taichi_sph import backend
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENES = ROOT / "scenes"
+ALL_ARCHES = ("cpu", "vulkan", "cuda", "metal")
+_available: dict[str, bool] = {}
+
+
+def arch_available(arch: str) -> bool:
+    if arch not in _available:
+        _available[arch] = backend.available(arch)
+    return _available[arch]
+
+
+def use_backend(arch: str, fp: int = 32):
+    if not arch_available(arch):
+        pytest.skip(f"backend {arch!r} is not available on this machine")
+    return backend.init(arch, fp)
+
+
+@pytest.fixture(params=ALL_ARCHES)
+def arch(request):
+    """Every backend: the test runs once per backend present here."""
+    use_backend(request.param)
+    return request.param
+
+
+@pytest.fixture
+def cpu():
+    return use_backend("cpu")

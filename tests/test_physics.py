@@ -1,0 +1,97 @@
+"""Physics against analytic anchors: hydrostatic tank, piston, and the 2D plate on two backends.
+
+Tolerances are those of the solver-core issue: hydrostatic pressure within 2 %, piston
+pressure rho0 c0 V (1 + 2V/c0) and front speed c0 within 5 %, backends within 5 %.
+"""
+
+import numpy as np
+import pytest
+
+from taichi_sph import analysis, scene
+from taichi_sph.solver import Simulation
+
+from conftest import SCENES, use_backend
+
+
+def run_probes(sim, until):
+    times, values = [], []
+    while sim.time < until:
+        sim.step()
+        if sim.probe_rows == sim.probes.chunk:
+            t, v = sim.take_probe_rows()
+            times.append(t)
+            values.append(v)
+    t, v = sim.take_probe_rows()
+    times.append(t)
+    values.append(v)
+    return np.concatenate(times), np.concatenate(values)
+
+
+def test_hydrostatic_tank_stays_hydrostatic(cpu):
+    s = scene.load(SCENES / "hydrostatic2d.toml", ["time.end=0.5"])
+    sim = Simulation(s)
+    t, p = run_probes(sim, s.time.end)
+    g, rho0, depth = s.fluid.gravity, s.fluid.rho0, s.tank.water_depth
+    late = t > 0.4
+    for k, probe in enumerate(s.probes):
+        expected = rho0 * g * (depth - probe.position[1])
+        measured = p[late, k].mean()
+        assert measured == pytest.approx(expected, rel=0.02), probe.name
+    frame = sim.frame()
+    x = frame["position"]
+    assert x[:, 1].min() >= 0.0 and x[:, 0].min() >= 0.0 and x[:, 0].max() <= s.tank.length
+    # kinetic energy per unit mass against the potential scale g H: small and not growing
+    speed2 = (frame["velocity"] ** 2).sum(axis=1)
+    assert 0.5 * speed2.mean() < 1e-4 * g * depth
+    assert np.sqrt(speed2.max()) < 0.05 * np.sqrt(g * depth)
+
+
+@pytest.mark.parametrize("velocity,c0,end", [(2.0, 100.0, 0.008), (4.0, 200.0, 0.004)])
+def test_piston_pressure_and_front_speed(cpu, velocity, c0, end):
+    s = scene.load(SCENES / "piston2d.toml", [f"plate.velocity={velocity}", f"fluid.c0={c0}", f"time.end={end}"])
+    sim = Simulation(s)
+    t, p = run_probes(sim, s.time.end)
+    theory = analysis.acoustic_theory(s.fluid.rho0, c0, velocity)
+    names = [pr.name for pr in s.probes]
+    depth = s.tank.water_depth
+    upper, lower = s.probes[names.index("z075")], s.probes[names.index("z040")]
+    # front arrival: where each fixed probe first reaches half the theory pressure
+    arrive_upper = analysis.contact_time(t, p[:, names.index("z075")], 0.5 * theory)
+    arrive_lower = analysis.contact_time(t, p[:, names.index("z040")], 0.5 * theory)
+    front_speed = (upper.position[1] - lower.position[1]) / (arrive_lower - arrive_upper)
+    assert front_speed == pytest.approx(c0, rel=0.05)
+    # behind the front: the plateau at the upper probe, after the front has passed it by
+    # a quarter of the run and before the floor's reflection could return
+    k = names.index("z075")
+    window = (t > arrive_upper + 0.25 * end) & (t < min(end, (2 * depth - upper.position[1]) / c0))
+    assert window.sum() > 20
+    assert p[window, k].mean() == pytest.approx(theory, rel=0.05)
+    # and on the plate itself, over the same time
+    plate = p[(t > 0.25 * end) & (t < end), names.index("plate")]
+    assert plate.mean() == pytest.approx(theory, rel=0.05)
+
+
+def plate_p2_peak(arch, dx=0.04, end=0.002):
+    use_backend(arch)
+    s = scene.load(SCENES / "plate2d.toml", [f"resolution.dx={dx}", f"time.end={end}"])
+    sim = Simulation(s)
+    t, p = run_probes(sim, s.time.end)
+    return s, t, p
+
+
+def test_plate2d_runs_through_impact_and_backends_agree():
+    s, t, p_cpu = plate_p2_peak("cpu")
+    names = [pr.name for pr in s.probes]
+    p2 = p_cpu[:, names.index("P2")]
+    theory = analysis.acoustic_theory(s.fluid.rho0, s.c0, s.plate.velocity)
+    check = analysis.acoustic_check(t, p2, s.fluid.rho0, s.c0, s.plate.velocity, s.plate.width / 2)
+    assert check.ratio == pytest.approx(1.0, abs=0.10)
+    assert check.overshoot < 1.8
+    # the case is symmetric about the plate centre
+    np.testing.assert_allclose(p_cpu[:, names.index("P1")], p_cpu[:, names.index("P3")], rtol=0.02,
+                               atol=0.01 * theory)
+    from conftest import arch_available
+    if not arch_available("vulkan"):
+        pytest.skip("vulkan is not available: cpu half checked")
+    _, _, p_vk = plate_p2_peak("vulkan")
+    assert p_vk[:, names.index("P2")].max() == pytest.approx(p2.max(), rel=0.05)
