@@ -47,6 +47,14 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--json", action="store_true", help="machine-readable output")
     rep.add_argument("--threshold", type=float, default=0.1,
                      help="pulse bounds at this fraction of the peak (default 0.1)")
+    bench = sub.add_parser("bench", help="speed of the step on this machine, split by phase")
+    bench.add_argument("--case", default="plate2d", help="a scene name in scenes/ or a .toml path (default plate2d)")
+    bench.add_argument("--dx", type=float, help="particle spacing (default: the scene's)")
+    bench.add_argument("--steps", type=int, default=200, help="timed steps (default 200)")
+    bench.add_argument("--warmup", type=int, default=20, help="untimed steps first (default 20)")
+    bench.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene key")
+    bench.add_argument("--json", action="store_true", help="machine-readable output")
+    backend_args(bench)
     return p
 
 
@@ -115,7 +123,20 @@ def cmd_report(args) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "report": cmd_report}
+def cmd_bench(args) -> int:
+    from . import backend
+    from .bench import as_dict, run_bench
+    from .io import to_json
+
+    if args.dx is not None and not args.dx > 0:
+        raise UsageError(f"--dx {args.dx}: expected a positive spacing in metres")
+    backend.init(args.arch, _fp(args.fp))
+    result = run_bench(args.case, dx=args.dx, steps=args.steps, warmup=args.warmup, overrides=args.set)
+    print(to_json(as_dict(result)) if args.json else "\n".join(result.lines()))
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "report": cmd_report, "bench": cmd_bench}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -14,6 +14,10 @@ Equations (DESIGN.md section 1; sums over fluid and ghost neighbours j visible f
 with mu_i = rho_i nu and nu = viscosity / rho0. All particles share one mass m.
 
 Optional, off unless a scene asks (compiled out when off):
+    a cavitation floor, p >= fluid.min_pressure, applied as rho >= rho(min_pressure) after
+    every update: water does not hold much tension, and in the thin edge jets continuity
+    would otherwise keep lowering the density of separating particles, and Tait turn that
+    into an unbounded tension that pulls them into clumps;
     Monaghan (1992) artificial viscosity, alpha = fluid.artificial_viscosity:
     d u_i / dt -= sum_j m Pi_ij grad_i W_ij,  Pi_ij = -alpha c0 mu_ij / rho_bar_ij for u_ij . x_ij < 0,
     mu_ij = h u_ij . x_ij / (r^2 + 0.01 h^2)
@@ -41,6 +45,10 @@ class FluidModel:
         self.nu = f.viscosity / f.rho0
         self.viscous = f.viscosity > 0
         self.alpha = f.artificial_viscosity
+        self.pressure_floor = f.min_pressure is not None
+        # the density at which Tait gives min_pressure: the floor is applied to density, so
+        # the particle's volume m/rho, not only its pressure, stops at cavitation
+        self.min_density = scene.min_density
         self.c0 = scene.c0
         self.gravity = f.gravity
         self.h = scene.h
@@ -185,7 +193,37 @@ class FluidModel:
                                 w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
                                 kernel_sum += w
                                 volume_sum += w * self.p.inv_density_s[j]
-                self.p.density[self.grid.sorted_id[k]] = kernel_sum / volume_sum
+                rho = kernel_sum / volume_sum
+                if ti.static(self.pressure_floor):
+                    rho = ti.max(rho, self.min_density)
+                self.p.density[self.grid.sorted_id[k]] = rho
+
+    @ti.func
+    def count_pairs(self, plate_bottom) -> ti.i64:
+        """Visible neighbours within the support, summed over fluid particles (benchmark)."""
+        lo, hi = self.plate_box_or_empty(plate_bottom)
+        total = ti.i64(0)
+        for k in range(self.p.n_total()):
+            if self.p.tag_s[k] == FLUID:
+                xi = self.p.position_s[k]
+                near = False
+                if ti.static(self.has_plate):
+                    near = self.bnd.near_plate(xi, lo, hi)
+                count = 0
+                base = self.grid.cell_coord(xi)
+                for row in ti.static(range(self.grid.n_rows)):
+                    span = self.grid.row_range(base, row)
+                    for j in range(span[0], span[1]):
+                        x_ij = xi - self.p.position_s[j]
+                        if x_ij.dot(x_ij) < self.support2 and j != k:
+                            seen = True
+                            if ti.static(self.has_plate):
+                                seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j],
+                                                             lo, hi)
+                            if seen:
+                                count += 1
+                total += count
+        return total
 
     @ti.func
     def interpolate(self, x, plate_bottom):

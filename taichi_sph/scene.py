@@ -81,6 +81,8 @@ class Fluid:
     gamma: float = key(7.0, doc="Tait exponent", gt=1)
     viscosity: float = key(1e-3, doc="dynamic viscosity mu (Pa s), Morris laminar term", ge=0)
     gravity: float = key(9.81, doc="gravitational acceleration (m/s^2), acting down the vertical axis", ge=0)
+    min_pressure: float | None = key(None, doc="cavitation floor for the gauge pressure (Pa), e.g. -1.0e5; "
+                                               "unset: no floor, as in the seed")
     artificial_viscosity: float = key(0.0, doc="Monaghan artificial viscosity alpha (0: off, as in the seed)",
                                       ge=0, le=1.0)
     mixture_pressure: float = key(1.156e5, doc="pressure p in Brennen's aerated sound speed (Pa)", gt=0)
@@ -285,6 +287,15 @@ class Scene:
         grids = np.meshgrid(*axes, indexing="ij")
         pos = np.stack([g.ravel(order="F") for g in grids], axis=1)
         return pos
+
+    @property
+    def min_density(self) -> float:
+        """Density at which Tait gives fluid.min_pressure (0 when there is no floor)."""
+        f = self.fluid
+        if f.min_pressure is None:
+            return 0.0
+        ratio = 1.0 + f.min_pressure * f.gamma / (f.rho0 * self.c0 ** 2)
+        return f.rho0 * max(ratio, 0.0) ** (1.0 / f.gamma)
 
     def hydrostatic_density(self, height: np.ndarray) -> np.ndarray:
         """Invert Tait for p = rho0 g (H - z), so a still tank starts in equilibrium."""

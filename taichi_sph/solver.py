@@ -17,6 +17,7 @@ flags, one small transfer per step, and the probe buffer once per chunk of steps
 
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,8 +56,6 @@ class BlowUp(RuntimeError):
 @dataclass
 class StepInfo:
     dt: float
-    ghosts: int
-    retired: int
 
 
 def ghost_capacity_for(scene) -> int:
@@ -206,6 +205,8 @@ class Simulation:
                 u1 = u0 + p.acceleration[i] * dt
                 x = p.position[i] + 0.5 * (u0 + u1) * dt
                 rho = p.density[i] + p.density_rate[i] * dt
+                if ti.static(self.fluid.pressure_floor):
+                    rho = ti.max(rho, self.fluid.min_density)
                 finite = rho == rho and ti.abs(rho) < 1e30
                 for a in ti.static(range(self.dim)):
                     finite = finite and x[a] == x[a] and ti.abs(x[a]) < 1e30 and u1[a] == u1[a]
@@ -256,6 +257,67 @@ class Simulation:
     def _prepare(self, plate_bottom: float, plate_speed: float, plate_accel: float):
         self.prepare(plate_bottom, plate_speed, plate_accel)
 
+    # The same passes one kernel each, for the benchmark's time split (the step fuses them).
+    @ti.kernel
+    def _phase_ghosts(self, plate_bottom: float, plate_speed: float):
+        for _ in range(1):
+            self.max_speed2[None] = 0.0
+            self.max_accel2[None] = 0.0
+        self.boundaries.make_ghosts(plate_bottom, plate_speed)
+
+    @ti.kernel
+    def _phase_grid(self, plate_accel: float):
+        self.grid.build(self.particles.position, self.particles.tag, RETIRED, self.particles.key,
+                        self.particles.n_total())
+        self.fluid.gather(plate_accel)
+
+    @ti.kernel
+    def _phase_shepard(self, plate_bottom: float, plate_accel: float):
+        self.fluid.shepard(plate_bottom)
+        self.fluid.gather_density(plate_accel)
+
+    @ti.kernel
+    def _phase_rates(self, plate_bottom: float):
+        self.fluid.rates(plate_bottom, self.max_speed2, self.max_accel2)
+
+    @ti.kernel
+    def _phase_probes(self, plate_bottom: float, probe_row: ti.i32):
+        if ti.static(self.probes.n > 0):
+            self.probes.sample(probe_row, plate_bottom)
+
+    @ti.kernel
+    def _phase_integrate(self, plate_bottom: float, plate_speed: float):
+        self.choose_dt()
+        self.integrate(plate_bottom, plate_speed)
+
+    def _run_phases(self, bottom, speed, accel, row, shepard, timer) -> None:
+        """One step as separate kernels, each timed with a device sync: timer(name, seconds)."""
+        import time as clock
+
+        def timed(name, kernel, *args):
+            start = clock.perf_counter()
+            kernel(*args)
+            ti.sync()
+            timer(name, clock.perf_counter() - start)
+
+        timed("ghosts", self._phase_ghosts, bottom, speed)
+        timed("grid", self._phase_grid, accel)
+        if shepard:
+            timed("shepard", self._phase_shepard, bottom, accel)
+        timed("rates", self._phase_rates, bottom)
+        timed("probes", self._phase_probes, bottom, row)
+        timed("integrate", self._phase_integrate, bottom, speed)
+
+    @ti.kernel
+    def _count_pairs(self, plate_bottom: float) -> ti.i64:
+        return self.fluid.count_pairs(plate_bottom)
+
+    def mean_neighbours(self) -> float:
+        """Mean number of visible neighbours (fluid and ghost) within 2h per fluid particle."""
+        self.prepare_sorted()
+        active = self.particles.n_fluid - int(self.particles.retired_count[None])
+        return float(self._count_pairs(self.plate_motion(self.time)[0])) / max(active, 1)
+
     def plate_motion(self, t: float) -> tuple[float, float, float]:
         """(bottom height, downward speed, downward acceleration) of the plate at time t."""
         s = self.scene
@@ -271,16 +333,26 @@ class Simulation:
         """Rebuild ghosts, grid and sorted arrays for the current state (renderer, probes)."""
         self._prepare(*self.plate_motion(self.time))
 
-    def step(self) -> StepInfo:
-        """Advance one time step; raise BlowUp if the new state is unphysical."""
+    def step(self, timer=None) -> StepInfo:
+        """Advance one time step; raise BlowUp if the new state is unphysical.
+
+        With `timer`, the passes run as separate kernels and timer(phase, seconds) is called
+        for each (the benchmark's split); the result is the same."""
         shepard = self.shepard_every > 0 and self.step_count > 0 and self.step_count % self.shepard_every == 0
         if self.probe_rows == self.probes.chunk:
             raise RuntimeError("probe buffer full: call take_probe_rows() every `chunk` steps")
-        self._step(*self.plate_motion(self.time), self.probe_rows, bool(shepard))
+        bottom, speed, accel = self.plate_motion(self.time)
+        if timer is None:
+            self._step(bottom, speed, accel, self.probe_rows, bool(shepard))
+        else:
+            self._run_phases(bottom, speed, accel, self.probe_rows, shepard, timer)
         self.probe_times.append(self.time)
         self.probe_rows += 1
+        read_start = time.perf_counter()
         health = self.health.to_numpy()
         dt = float(self.dt_field[None])
+        if timer is not None:
+            timer("host", time.perf_counter() - read_start)
         if health[2]:
             code, particle = int(health[0]), int(health[1])
             position = self.particles.position.to_numpy()[particle] if particle >= 0 else None
@@ -291,7 +363,7 @@ class Simulation:
             raise BlowUp(code, self.step_count, self.time, particle, position, detail)
         self.time += dt
         self.step_count += 1
-        return StepInfo(dt=dt, ghosts=0, retired=0)
+        return StepInfo(dt=dt)
 
     def take_probe_rows(self) -> tuple[np.ndarray, np.ndarray]:
         """Probe samples since the last call: times (n,) and pressures (n, n_probes)."""

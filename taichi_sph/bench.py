@@ -1,0 +1,152 @@
+"""`taichi-sph bench`: speed of the step on this machine, split by phase.
+
+A named case (a scene from scenes/, optionally at another dx) runs a warm-up (kernel
+compilation is timed separately), then a fixed number of production steps (one fused
+kernel launch each), then the same number again with each pass as its own kernel and a
+device sync around it, which gives the time split. Reported: particles (fluid, ghost),
+mean neighbours, steps/s, particle-steps/s (fluid particles x steps / wall time), the
+phase split, and memory (host peak RSS; device memory as the bytes of the fields allocated,
+which is what the backend holds for the particles and the grid).
+"""
+
+from __future__ import annotations
+
+import resource
+import time as clock
+from collections import defaultdict
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+SCENE_DIR = Path(__file__).resolve().parents[1] / "scenes"
+PHASES = ("ghosts", "grid", "shepard", "rates", "probes", "integrate", "host", "output")
+
+
+@dataclass
+class BenchResult:
+    case: str
+    arch: str
+    arch_started: str
+    fp: int
+    dx: float
+    fluid: int
+    ghosts: int
+    mean_neighbours: float
+    steps: int
+    compile_s: float
+    wall_s: float
+    steps_per_s: float
+    particle_steps_per_s: float
+    phase_s: dict[str, float] = field(default_factory=dict)  # per step, seconds
+    phase_total_s: float = 0.0  # sum of the phases, per step
+    phased_step_s: float = 0.0  # wall time per step of the split run (phases + what glues them)
+    host_peak_rss_mb: float = 0.0
+    device_field_mb: float = 0.0
+    device_bytes_per_particle: float = 0.0
+
+    def lines(self) -> list[str]:
+        out = [f"case {self.case} on {self.arch} ({self.arch_started}), f{self.fp}, dx = {self.dx:g} m",
+               f"  particles: {self.fluid} fluid, {self.ghosts} ghosts; {self.mean_neighbours:.1f} neighbours each",
+               f"  compile {self.compile_s:.2f} s; {self.steps} steps in {self.wall_s:.3f} s: "
+               f"{self.steps_per_s:.1f} steps/s, {self.particle_steps_per_s:.3g} particle-steps/s",
+               f"  split per step (separate kernels, synced): phases {1e3 * self.phase_total_s:.3f} ms "
+               f"of {1e3 * self.phased_step_s:.3f} ms per split step:"]
+        for name in PHASES:
+            if name in self.phase_s:
+                share = self.phase_s[name] / self.phase_total_s if self.phase_total_s else 0
+                out.append(f"    {name:<10} {1e3 * self.phase_s[name]:8.3f} ms  {100 * share:5.1f} %")
+        out.append(f"  memory: host peak {self.host_peak_rss_mb:.0f} MB; device fields {self.device_field_mb:.1f} MB "
+                   f"({self.device_bytes_per_particle:.0f} B per fluid particle)")
+        return out
+
+
+def resolve_case(case: str) -> Path:
+    path = Path(case)
+    if path.suffix == ".toml":
+        return path
+    candidate = SCENE_DIR / f"{case}.toml"
+    if not candidate.exists():
+        names = ", ".join(sorted(p.stem for p in SCENE_DIR.glob("*.toml")))
+        from .scene import SceneError
+        raise SceneError(f"--case {case!r}: no such case; expected one of {names} or a .toml path")
+    return candidate
+
+
+def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: int = 20,
+              overrides: list[str] = ()) -> BenchResult:
+    """Benchmark `case` on the current backend (call backend.init first)."""
+    import taichi as ti
+
+    from . import backend, scene as scene_mod
+    from .solver import Simulation
+
+    if steps < 1 or warmup < 1:
+        from .scene import SceneError
+        raise SceneError(f"--steps {steps} / --warmup {warmup}: expected at least 1 each")
+    extra = list(overrides) + ([f"resolution.dx={dx}"] if dx is not None else [])
+    # the benchmark measures the step, not the end time: make sure the run is long enough
+    s = scene_mod.load(resolve_case(case), extra)
+    be = backend.current()
+
+    start = clock.perf_counter()
+    sim = Simulation(s)
+    sim.step()  # compiles the fused step
+    ti.sync()
+    compile_s = clock.perf_counter() - start
+    for _ in range(warmup - 1):
+        _step(sim)
+    # the phase kernels compile on their first use: warm them too
+    _step(sim, timer=lambda *_: None)
+    ti.sync()
+
+    start = clock.perf_counter()
+    for _ in range(steps):
+        _step(sim)
+    ti.sync()
+    wall = clock.perf_counter() - start
+
+    phase = defaultdict(float)
+
+    def timer(name, seconds):
+        phase[name] += seconds
+
+    start = clock.perf_counter()
+    for _ in range(steps):
+        _step(sim, timer=timer)
+    ti.sync()
+    phased_wall = clock.perf_counter() - start
+    # output: what the run loop adds per step, the probe transfer (amortised over a chunk)
+    # and one particle frame copied to the host every frame interval
+    start = clock.perf_counter()
+    sim.take_probe_rows()
+    probe_copy = clock.perf_counter() - start
+    start = clock.perf_counter()
+    sim.frame()
+    frame_copy = clock.perf_counter() - start
+    dt = s.acoustic_dt
+    steps_per_frame = max(1.0, s.output.frame_every / dt) if s.output.frame_every > 0 else np.inf
+    per_step = {k: v / steps for k, v in phase.items()}
+    output = probe_copy / min(steps, sim.probes.chunk) + frame_copy / steps_per_frame
+
+    counts = sim.counts()
+    neighbours = sim.mean_neighbours()
+    field_bytes = sim.particles.memory_bytes() + sim.grid.memory_bytes()
+    return BenchResult(
+        case=s.info.name if Path(case).suffix != ".toml" else str(case), arch=be.arch, arch_started=be.started,
+        fp=be.fp, dx=s.resolution.dx, fluid=counts["fluid"], ghosts=counts["ghosts"],
+        mean_neighbours=neighbours, steps=steps, compile_s=compile_s, wall_s=wall, steps_per_s=steps / wall,
+        particle_steps_per_s=counts["fluid"] * steps / wall, phase_s={**per_step, "output": output},
+        phase_total_s=sum(per_step.values()) + output, phased_step_s=phased_wall / steps + output,
+        host_peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        device_field_mb=field_bytes / 2 ** 20, device_bytes_per_particle=field_bytes / counts["fluid"])
+
+
+def _step(sim, timer=None):
+    if sim.probe_rows == sim.probes.chunk:
+        sim.take_probe_rows()
+    sim.step(timer=timer)
+
+
+def as_dict(result: BenchResult) -> dict:
+    return asdict(result)

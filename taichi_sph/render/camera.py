@@ -1,0 +1,131 @@
+"""3D frames: the fluid particles as shaded spheres coloured by pressure or speed, seen from
+above the tank or from its side (ti.ui.Scene with a perspective camera), with the plate as a
+box and the tank's edges as lines.
+
+The camera is placed so that the tank fills the layout's plot area (not the whole window),
+which keeps the colour bar, painted into the backdrop image on the right, clear of the
+particles. Every field is allocated once.
+"""
+
+
+import math
+
+import numpy as np
+import taichi as ti
+
+from ..particles import FLUID
+from . import colours
+
+FOV_DEGREES = 45.0  # GGUI's default vertical field of view
+MARGIN = 1.08  # world framed with 8 % to spare
+PARKED = -1.0e3  # retired particles are moved far below the floor, out of every view
+
+
+def box_triangles(lo, hi) -> np.ndarray:
+    """(36, 3) vertices of the 12 triangles of an axis-aligned box, outward winding."""
+    x0, y0, z0 = lo
+    x1, y1, z1 = hi
+    c = np.array([[x0, y0, z0], [x1, y0, z0], [x1, y1, z0], [x0, y1, z0],
+                  [x0, y0, z1], [x1, y0, z1], [x1, y1, z1], [x0, y1, z1]], dtype=np.float32)
+    quads = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (2, 3, 7, 6), (1, 2, 6, 5), (3, 0, 4, 7)]
+    tri = [(a, b, c_) for q in quads for (a, b, c_) in ((q[0], q[1], q[2]), (q[0], q[2], q[3]))]
+    return c[np.array(tri).ravel()]
+
+
+def box_edges(lo, hi) -> np.ndarray:
+    """(24, 3) end points of the 12 edges of an axis-aligned box."""
+    x0, y0, z0 = lo
+    x1, y1, z1 = hi
+    c = np.array([[x0, y0, z0], [x1, y0, z0], [x1, y1, z0], [x0, y1, z0],
+                  [x0, y0, z1], [x1, y0, z1], [x1, y1, z1], [x0, y1, z1]], dtype=np.float32)
+    edges = [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)]
+    return c[np.array(edges).ravel()]
+
+
+@ti.data_oriented
+class CameraRenderer:
+    def __init__(self, sim, layout, colormap):
+        s = sim.scene
+        if s.dim != 3:
+            raise ValueError("CameraRenderer draws 3D scenes; 2D scenes use PlaneRenderer")
+        self.sim = sim
+        self.fluid = sim.fluid
+        self.particles = sim.particles
+        self.layout = layout
+        self.cmap = colormap
+        self.n_fluid = sim.particles.n_fluid
+        self.radius = 0.5 * s.resolution.dx
+        self.has_plate = s.plate is not None
+
+        self.centres = ti.Vector.field(3, ti.f32, self.n_fluid)
+        self.centre_colours = ti.Vector.field(3, ti.f32, self.n_fluid)
+        self.plate_vertices = ti.Vector.field(3, ti.f32, 36)
+        self.tank_edges = ti.Vector.field(3, ti.f32, 24)
+        self.tank_edges.from_numpy(box_edges((0.0, 0.0, 0.0), (s.tank.length, s.tank.width, s.tank.height)))
+        self.camera = ti.ui.Camera()
+        self.camera.fov(FOV_DEGREES)
+
+    @ti.kernel
+    def place(self, low: float, high: float, by_speed: ti.template()):
+        for k in range(self.n_fluid):
+            x = self.particles.position[k]
+            c = ti.Vector([x[0], x[1], x[2]], dt=ti.f32)
+            if self.particles.tag[k] != FLUID:
+                c[2] = PARKED
+            value = 0.0
+            if ti.static(by_speed):
+                value = self.particles.velocity[k].norm()
+            else:
+                value = self.fluid.pressure(self.particles.density[k])
+            self.centres[k] = c
+            self.centre_colours[k] = self.cmap.shader_colour((value - low) / (high - low))
+
+    def aim(self, view: str) -> tuple[float, float, float]:
+        """Point the camera for `view` (above | side); returns the camera position."""
+        s = self.sim.scene
+        lay = self.layout
+        length, width = s.tank.length, s.tank.width
+        aspect = lay.width / lay.height
+        fx, fy = lay.plot.width / lay.width, lay.plot.height / lay.height
+        t = math.tan(math.radians(FOV_DEGREES) / 2)
+        if view == "above":  # screen right = +x, screen up = +y, looking down
+            span_right, span_up = length, width
+            centre = np.array([length / 2, width / 2, s.tank.height])  # frame the rim: it is nearest
+            forward, up = np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0])
+        else:  # side: from y < 0 towards +y; screen right = +x, screen up = +z
+            span_right, span_up = length, s.tank.height
+            centre = np.array([length / 2, 0.0, s.tank.height / 2])
+            forward, up = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+        right = np.cross(forward, up)
+        distance = MARGIN * max(span_right / (2 * t * aspect * fx), span_up / (2 * t * fy))
+        half_h = distance * t
+        half_w = half_h * aspect
+        # shift so the tank centre lands on the plot area's centre, not the window's
+        ndc_x = 2 * (lay.plot.x0 + lay.plot.width / 2) / lay.width - 1
+        ndc_y = 2 * (lay.plot.y0 + lay.plot.height / 2) / lay.height - 1
+        shift = -ndc_x * half_w * right - ndc_y * half_h * up
+        target = centre + shift
+        eye = target - distance * forward
+        self.camera.position(*eye)
+        self.camera.lookat(*target)
+        self.camera.up(*up)
+        return tuple(eye)
+
+    def draw(self, scene, canvas, view: str, colour_by: str, value_range: tuple[float, float]) -> None:
+        """Issue this frame's 3D GGUI calls (after the caller has set the backdrop image)."""
+        low, high = (float(v) for v in value_range)
+        self.place(low, high, colour_by == "speed")
+        eye = self.aim(view)
+        scene.set_camera(self.camera)
+        scene.ambient_light((0.55, 0.55, 0.55))
+        scene.point_light(pos=eye, color=(0.55, 0.55, 0.55))
+        scene.particles(self.centres, radius=self.radius, per_vertex_color=self.centre_colours)
+        scene.lines(self.tank_edges, width=1.5, color=colours.for_shader(colours.TANK_EDGES))
+        if self.has_plate:
+            s = self.sim.scene
+            bottom = self.sim.plate_motion(self.sim.time)[0]
+            (cx, cy), (hx, hy, hz) = s.plate_centre, s.plate_half_size
+            self.plate_vertices.from_numpy(box_triangles((cx - hx, cy - hy, bottom),
+                                                         (cx + hx, cy + hy, bottom + 2 * hz)))
+            scene.mesh(self.plate_vertices, color=colours.for_shader(colours.PLATE), two_sided=True)
+        canvas.scene(scene)

@@ -1,0 +1,161 @@
+"""The renderer's command-line parts, wired into taichi_sph.cli:
+
+    taichi-sph render FILE.h5 [--out movie.mp4 | folder] [--fps] [--size WxH] [--range PMIN,PMAX]
+                     [--mode contour|particles] [--stills t1,t2] ...
+    taichi-sph view SCENE [--set KEY=VALUE] [--arch] [--max-frames N] [--screenshot PNG] ...
+    taichi-sph run ... --movie PATH.mp4 [--stills t1,t2] [--fps] [--size] [--range] ...
+
+`add_parsers(subparsers)` adds render and view, `COMMANDS` maps them to their handlers
+(args -> exit status), `add_run_options(run_parser)` adds the movie options to `run`, and
+`hook_from_args(args, sim)` turns those into a MovieHook (or None). Option values are parsed
+here, not by argparse, so a bad one ends in the CLI's one-line UsageError naming it.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .errors import usage_error
+from .options import (CAMERAS, COLOURINGS, MODES, FrameOptions, parse_fps, parse_positive, parse_range_bar,
+                      parse_region, parse_size, parse_speed_range, parse_times)
+
+DEFAULT_SIZE = "1280x720"
+DEFAULT_FPS = "25"
+
+
+# -- parsers -------------------------------------------------------------------------------------------
+
+def _frame_arguments(p: argparse.ArgumentParser, movie: bool = True) -> None:
+    """The options that say how frames look (shared by render, view and run)."""
+    p.add_argument("--size", default=DEFAULT_SIZE, metavar="WxH",
+                   help=f"frame size in pixels (default {DEFAULT_SIZE}; odd sizes are rounded up to even)")
+    if movie:
+        p.add_argument("--fps", default=DEFAULT_FPS, help=f"movie frames per second (default {DEFAULT_FPS})")
+    p.add_argument("--range", metavar="PMIN,PMAX",
+                   help="pressure colour range in bar (default 0 .. rho0 c0 V (1 + 2V/c0), or rho0 g H "
+                        "without a plate)")
+    p.add_argument("--speed-range", metavar="UMIN,UMAX", help="speed colour range in m/s (particles by speed)")
+    p.add_argument("--mode", default="contour", help=f"{' | '.join(MODES)} (default contour)")
+    p.add_argument("--colour", default="pressure", help=f"particle colours: {' | '.join(COLOURINGS)}")
+    p.add_argument("--camera", default="above", help=f"3D particle views: {' | '.join(CAMERAS)} (default above)")
+    p.add_argument("--region", metavar="X0,X1,Z0,Z1",
+                   help="the plane shown, in m (default: around the plate, or the whole tank)")
+
+
+def add_parsers(subparsers) -> None:
+    """Add `render` and `view` to the CLI's subparsers."""
+    r = subparsers.add_parser("render", help="re-render a run file's frames to a movie or PNGs, without simulating")
+    r.add_argument("file", help="HDF5 run file (taichi-sph run --out)")
+    r.add_argument("--out", help="movie file (.mp4) or a folder for PNG frames (default renders/<file stem>.mp4)")
+    r.add_argument("--stills", metavar="T1,T2,...", help="also write PNG stills of the frames nearest these times (s)")
+    r.add_argument("--arch", default="cpu", help="Taichi backend for rendering (default cpu)")
+    _frame_arguments(r)
+
+    v = subparsers.add_parser("view", help="simulate a scene in a live window")
+    v.add_argument("scene", help="scene TOML file")
+    v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scene key, e.g. --set plate.velocity=5 (repeatable)")
+    v.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
+    v.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
+    v.add_argument("--max-frames", metavar="N", help="close after N frames (default: when the user quits)")
+    v.add_argument("--screenshot", metavar="PNG", help="save the last frame shown to this PNG")
+    _frame_arguments(v, movie=False)
+
+
+def add_run_options(run_parser: argparse.ArgumentParser) -> None:
+    """Add the movie options to `run` (see hook_from_args)."""
+    g = run_parser.add_argument_group("movie while simulating")
+    g.add_argument("--movie", metavar="PATH.mp4", help="write a movie of the run as it goes")
+    g.add_argument("--stills", metavar="T1,T2,...",
+                   help="PNG stills when the simulated time passes these times (s), named after --movie "
+                        "(or --out): <stem>_t0.0100.png")
+    g.add_argument("--movie-every", metavar="SECONDS",
+                   help="simulated seconds between movie frames (default: time.end / 200)")
+    _frame_arguments(g)
+
+
+# -- from arguments to objects ----------------------------------------------------------------------------
+
+def frame_options(args) -> FrameOptions:
+    """FrameOptions from parsed arguments (values checked; scene defaults filled in later)."""
+    return FrameOptions(
+        size=parse_size(args.size),
+        mode=_choice("--mode", args.mode, MODES),
+        colour_by=_choice("--colour", args.colour, COLOURINGS),
+        camera=_choice("--camera", args.camera, CAMERAS),
+        pressure_range=parse_range_bar(args.range) if args.range else None,
+        speed_range=parse_speed_range(args.speed_range, "--speed-range") if args.speed_range else None,
+        region=parse_region(args.region) if args.region else None)
+
+
+def _choice(option: str, value: str, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise usage_error(f"{option} {value}: expected one of {', '.join(choices)}")
+    return value
+
+
+def _fp(text: str) -> int:
+    if text not in ("32", "64"):
+        raise usage_error(f"--fp {text}: expected 32 or 64")
+    return int(text)
+
+
+def hook_from_args(args, sim):
+    """A MovieHook for `run --movie/--stills`, or None when neither was given.
+
+    Call hook.close() after the run (also when it fails: the movie so far stays playable)."""
+    from .movie import VIDEO_SUFFIXES, MovieHook
+
+    movie = getattr(args, "movie", None)
+    stills = parse_times(args.stills) if getattr(args, "stills", None) else ()
+    if not movie and not stills:
+        return None
+    if movie and Path(movie).suffix.lower() not in VIDEO_SUFFIXES:
+        raise usage_error(f"--movie {movie}: expected a movie file name ending in {', '.join(VIDEO_SUFFIXES)}")
+    options = frame_options(args)
+    every = parse_positive(args.movie_every, "--movie-every", "simulated seconds between frames") \
+        if getattr(args, "movie_every", None) else None
+    base = movie or getattr(args, "out", None) or getattr(args, "resume", None) or \
+        Path("renders") / f"{sim.scene.info.name}.h5"
+    return MovieHook(sim, movie, fps=parse_fps(args.fps), size=options.size, every_seconds=every,
+                     stills=stills, options=options, still_base=base)
+
+
+# -- handlers ----------------------------------------------------------------------------------------------
+
+def cmd_render(args) -> int:
+    from .movie import render_file
+
+    options = frame_options(args)
+    out = Path(args.out) if args.out else Path("renders") / f"{Path(args.file).stem}.mp4"
+    stills = parse_times(args.stills) if args.stills else ()
+    result = render_file(args.file, out, fps=parse_fps(args.fps), size=options.size, stills=stills,
+                         arch=args.arch, options=options, progress=True)
+    print(f"{args.file}: {result['frames']} frames -> {result['out']}")
+    for path in result["stills"]:
+        print(f"  still: {path}")
+    return 0
+
+
+def cmd_view(args) -> int:
+    from .. import backend
+    from .. import scene as scene_mod
+    from .live import view
+
+    options = frame_options(args)
+    max_frames = None
+    if args.max_frames is not None:
+        if not str(args.max_frames).isdigit() or int(args.max_frames) < 1:
+            raise usage_error(f"--max-frames {args.max_frames}: expected a whole number >= 1")
+        max_frames = int(args.max_frames)
+    scene = scene_mod.load(args.scene, list(args.set))
+    backend.init(args.arch, _fp(args.fp))
+    result = view(scene, size=options.size, options=options, max_frames=max_frames, screenshot=args.screenshot)
+    print(f"{scene.info.name}: {result['frames']} frames, {result['steps']} steps, t = {result['time']:.6g} s")
+    if args.screenshot:
+        print(f"  screenshot: {args.screenshot}")
+    return 0
+
+
+COMMANDS = {"render": cmd_render, "view": cmd_view}

@@ -1,0 +1,113 @@
+"""`Renderer`: frames of one Simulation, as uint8 images with the time and the colour bar's
+range written on them.
+
+    2D scene, mode contour    interpolated pressure in the view region, plate on top
+    2D scene, mode particles  dots coloured by pressure or speed
+    3D scene, mode contour    the pressure slice through the plate's centre plane (y = const)
+    3D scene, mode particles  shaded particles from above or from the side (`camera`)
+
+A Renderer owns one GGUI window (offscreen unless the caller passes a live one) and draws
+every frame into it: fields and the window are made once, so rendering thousands of frames
+does not grow memory. Use it as a context manager, or call close().
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import colours
+from .camera import CameraRenderer
+from .colours import Colormap
+from .layout import Layout
+from .options import FrameOptions
+from .plane import PlaneRenderer
+from .text import draw_text
+from .window import capture, open_window
+
+
+def slice_position(scene) -> float:
+    """y of the 3D pressure slice: the plate's centre plane, else the tank's middle."""
+    return scene.plate_centre[1] if scene.plate is not None else scene.tank.width / 2
+
+
+class Renderer:
+    def __init__(self, sim, options: FrameOptions = FrameOptions(), window=None, title: str = "taichi-sph"):
+        self.sim = sim
+        self.scene = sim.scene
+        self.options = options.resolved(sim.scene)
+        self.size = self.options.size
+        self.layout = Layout.fit(self.size, self.options.region)
+        self.owns_window = window is None
+        self.window = window if window is not None else open_window(title, self.size, show=False)
+        self.canvas = self.window.get_canvas()
+        self.colormap = Colormap()
+        three_d = self.scene.dim == 3
+        self.plane = PlaneRenderer(sim, self.layout, self.colormap,
+                                   slice_y=slice_position(self.scene) if three_d else None)
+        self.camera = CameraRenderer(sim, self.layout, self.colormap) if three_d else None
+        self.scene3d = self.window.get_scene() if three_d else None
+
+    # -- what a frame shows -----------------------------------------------------------------------
+    def colour_quantity(self, mode: str, colour_by: str) -> str:
+        """pressure or speed: contours are always pressure."""
+        return "pressure" if mode == "contour" else colour_by
+
+    def value_range(self, quantity: str) -> tuple[float, float]:
+        return self.options.pressure_range if quantity == "pressure" else self.options.speed_range
+
+    def title(self, mode: str, camera: str) -> str:
+        t = f"t = {self.sim.time:.5f} s"
+        if self.scene.dim == 3:
+            view = (f"slice y = {slice_position(self.scene):.3g} m" if mode == "contour"
+                    else {"above": "from above", "side": "from the side"}[camera])
+            t += f"   {view}"
+        return t
+
+    # -- drawing ----------------------------------------------------------------------------------
+    def draw(self, mode: str | None = None, colour_by: str | None = None, camera: str | None = None) -> None:
+        """Issue the GGUI calls for the simulation's current state (nothing is captured)."""
+        mode = mode or self.options.mode
+        colour_by = colour_by or self.options.colour_by
+        camera = camera or self.options.camera
+        quantity = self.colour_quantity(mode, colour_by)
+        if self.camera is not None and mode == "particles":
+            self.plane.backdrop(self.canvas)
+            self.camera.draw(self.scene3d, self.canvas, camera, quantity, self.value_range(quantity))
+        else:
+            self.plane.draw(self.canvas, mode, quantity, self.value_range(quantity))
+
+    def annotate(self, image: np.ndarray, mode: str | None = None, colour_by: str | None = None,
+                 camera: str | None = None) -> np.ndarray:
+        """Write the time and the colour bar's range and unit on a captured image, in place."""
+        mode = mode or self.options.mode
+        quantity = self.colour_quantity(mode, colour_by or self.options.colour_by)
+        lay, font = self.layout, self.layout.font_px
+        h = lay.height
+        draw_text(image, self.title(mode, camera or self.options.camera), lay.plot.x0, 0.3 * font, font,
+                  colours.TEXT)
+        low, high = self.value_range(quantity)
+        unit, scale = ("p (bar)", 1e-5) if quantity == "pressure" else ("|u| (m/s)", 1.0)
+        x = lay.bar.x1 + 0.4 * font
+        for value, row in ((low, lay.bar.y0), ((low + high) / 2, (lay.bar.y0 + lay.bar.y1) / 2),
+                           (high, lay.bar.y1)):
+            draw_text(image, f"{value * scale:.3g}", x, h - row, font, colours.TEXT, valign="middle")
+        draw_text(image, unit, lay.width - 0.4 * font, h - lay.bar.y1 - 0.9 * font, font, colours.TEXT,
+                  align="right", valign="bottom")
+        return image
+
+    def render(self, mode: str | None = None, colour_by: str | None = None, camera: str | None = None) -> np.ndarray:
+        """The current state as an annotated (height, width, 3) uint8 image, top row first."""
+        self.draw(mode, colour_by, camera)
+        return self.annotate(capture(self.window), mode, colour_by, camera)
+
+    # -- lifetime ---------------------------------------------------------------------------------
+    def close(self) -> None:
+        if self.owns_window and self.window is not None:
+            self.window.destroy()
+        self.window = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,177 @@
+"""Frame options (size, mode, colour ranges, view region, camera) and the parsers that turn
+command-line text into them, with one-line errors that name the option and the value.
+
+Defaults depend on the scene: the pressure range is 0 .. rho0 c0 V (1 + 2V/c0) (the piston
+pressure to first order in V/c0, DESIGN.md section 1) for a plate scene and 0 .. rho0 g H for
+a still tank; the view region is the plate's neighbourhood for plate scenes (plate centre
++- 0.5 m across, from 0.5 m below the still surface to the domain top), the whole tank otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from .errors import usage_error
+
+MODES = ("contour", "particles")
+COLOURINGS = ("pressure", "speed")
+CAMERAS = ("above", "side")
+MIN_SIZE, MAX_SIZE = 32, 8192
+ROI_HALF_WIDTH = 0.5  # m either side of the plate centre
+ROI_DEPTH = 0.5  # m below the still surface
+TANK_MARGIN = 0.03  # whole-tank views show this fraction of the tank beyond its walls and floor
+
+
+@dataclass(frozen=True)
+class FrameOptions:
+    """How frames look. None for a range or region means the scene's default."""
+    size: tuple[int, int] = (1280, 720)
+    mode: str = "contour"  # contour: interpolated pressure field; particles: dots
+    colour_by: str = "pressure"  # particles only: pressure or speed
+    pressure_range: tuple[float, float] | None = None  # Pa
+    speed_range: tuple[float, float] | None = None  # m/s
+    region: tuple[float, float, float, float] | None = None  # x0, x1, z0, z1 (m) of the plane shown
+    camera: str = "above"  # 3D particle views: above or side
+
+    def resolved(self, scene) -> "FrameOptions":
+        """These options with every scene-dependent default filled in and checked."""
+        opts = replace(self, size=even_size(self.size),
+                       pressure_range=self.pressure_range or default_pressure_range(scene),
+                       speed_range=self.speed_range or default_speed_range(scene),
+                       region=self.region or default_region(scene))
+        if opts.mode not in MODES:
+            raise usage_error(f"--mode {opts.mode}: expected one of {', '.join(MODES)}")
+        if opts.colour_by not in COLOURINGS:
+            raise usage_error(f"--colour {opts.colour_by}: expected one of {', '.join(COLOURINGS)}")
+        if opts.camera not in CAMERAS:
+            raise usage_error(f"--camera {opts.camera}: expected one of {', '.join(CAMERAS)}")
+        return opts
+
+
+# -- scene-dependent defaults -------------------------------------------------------------------
+
+def plate_speed_max(scene) -> float:
+    """The largest downward plate speed the scene prescribes (m/s); 0 without a plate."""
+    if scene.plate is None:
+        return 0.0
+    if scene.velocity_table is not None:
+        return float(max(abs(v) for v in scene.velocity_table.velocity))
+    return float(scene.plate.velocity)
+
+
+def default_pressure_range(scene) -> tuple[float, float]:
+    """(0, p_max) in Pa: the impact pressure rho0 c0 V (1 + 2V/c0) for a plate scene, else the
+    hydrostatic floor pressure rho0 g H; 1 bar when both are zero (no plate speed, no gravity)."""
+    f = scene.fluid
+    v = plate_speed_max(scene)
+    if v > 0:
+        top = f.rho0 * scene.c0 * v * (1.0 + 2.0 * v / scene.c0)
+    else:
+        top = f.rho0 * f.gravity * scene.tank.water_depth
+    return 0.0, top if top > 0 else 1e5
+
+
+def default_speed_range(scene) -> tuple[float, float]:
+    """(0, u_max) in m/s: twice the plate speed (the edge jets outrun the plate), or the
+    shallow-water wave speed sqrt(g H) in a still tank."""
+    v = plate_speed_max(scene)
+    top = 2.0 * v if v > 0 else math.sqrt(scene.fluid.gravity * scene.tank.water_depth)
+    return 0.0, top if top > 0 else 1.0
+
+
+def default_region(scene) -> tuple[float, float, float, float]:
+    """(x0, x1, z0, z1): the plate's neighbourhood for plate scenes, else the whole
+    tank with a little of its walls and floor."""
+    length, top = scene.tank.length, scene.tank.height
+    if scene.plate is None:
+        m = TANK_MARGIN * max(length, top)
+        return -m, length + m, -m, top
+    cx = scene.plate_centre[0]
+    x0, x1 = max(0.0, cx - ROI_HALF_WIDTH), min(length, cx + ROI_HALF_WIDTH)
+    z0 = max(0.0, scene.tank.water_depth - ROI_DEPTH)
+    return x0, x1, z0, top
+
+
+def even_size(size) -> tuple[int, int]:
+    """Width and height rounded up to even numbers (libx264's yuv420p needs both even)."""
+    w, h = (int(v) for v in size)
+    return w + w % 2, h + h % 2
+
+
+# -- parsers (command-line text -> values) ------------------------------------------------------
+
+def _numbers(option: str, text: str, count: int | None, what: str) -> list[float]:
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise usage_error(f"{option} {text}: expected {what}") from None
+    if (count is not None and len(values) != count) or not all(math.isfinite(v) for v in values):
+        raise usage_error(f"{option} {text}: expected {what}")
+    return values
+
+
+def parse_size(text: str, option: str = "--size") -> tuple[int, int]:
+    """'1280x720' -> (1280, 720); odd sizes are rounded up to even."""
+    parts = str(text).lower().split("x")
+    expected = f"WIDTHxHEIGHT in pixels, e.g. 1280x720, each {MIN_SIZE}..{MAX_SIZE}"
+    if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+        raise usage_error(f"{option} {text}: expected {expected}")
+    w, h = (int(p) for p in parts)
+    if not (MIN_SIZE <= w <= MAX_SIZE and MIN_SIZE <= h <= MAX_SIZE):
+        raise usage_error(f"{option} {text}: expected {expected}")
+    return even_size((w, h))
+
+
+def parse_range_bar(text: str, option: str = "--range") -> tuple[float, float]:
+    """'PMIN,PMAX' in bar -> (PMIN, PMAX) in Pa."""
+    lo, hi = _numbers(option, text, 2, "PMIN,PMAX in bar with PMIN < PMAX, e.g. 0,20")
+    if not lo < hi:
+        raise usage_error(f"{option} {text}: expected PMIN,PMAX in bar with PMIN < PMAX, e.g. 0,20")
+    return lo * 1e5, hi * 1e5
+
+
+def parse_speed_range(text: str, option: str = "--speed-range") -> tuple[float, float]:
+    """'UMIN,UMAX' in m/s."""
+    lo, hi = _numbers(option, text, 2, "UMIN,UMAX in m/s with UMIN < UMAX, e.g. 0,8")
+    if not lo < hi:
+        raise usage_error(f"{option} {text}: expected UMIN,UMAX in m/s with UMIN < UMAX, e.g. 0,8")
+    return lo, hi
+
+
+def parse_times(text: str, option: str = "--stills") -> tuple[float, ...]:
+    """'0.01,0.019' -> (0.01, 0.019): simulated times in seconds, sorted, each >= 0."""
+    values = _numbers(option, text, None, "simulated times in seconds separated by commas, e.g. 0.01,0.019")
+    if any(v < 0 for v in values):
+        raise usage_error(f"{option} {text}: expected times >= 0 s")
+    return tuple(sorted(set(values)))
+
+
+def parse_region(text: str, option: str = "--region") -> tuple[float, float, float, float]:
+    """'X0,X1,Z0,Z1' in metres (the horizontal and the vertical extent of the plane shown)."""
+    what = "X0,X1,Z0,Z1 in m with X0 < X1 and Z0 < Z1, e.g. 2.5,3.5,0.5,1.3"
+    x0, x1, z0, z1 = _numbers(option, text, 4, what)
+    if not (x0 < x1 and z0 < z1):
+        raise usage_error(f"{option} {text}: expected {what}")
+    return x0, x1, z0, z1
+
+
+def parse_fps(text, option: str = "--fps") -> float:
+    try:
+        fps = float(text)
+    except (TypeError, ValueError):
+        raise usage_error(f"{option} {text}: expected frames per second, a number in (0, 240]") from None
+    if not (0 < fps <= 240):
+        raise usage_error(f"{option} {text}: expected frames per second, a number in (0, 240]")
+    return fps
+
+
+def parse_positive(text, option: str, what: str) -> float:
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise usage_error(f"{option} {text}: expected {what}, a number > 0") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise usage_error(f"{option} {text}: expected {what}, a number > 0")
+    return value

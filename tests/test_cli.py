@@ -1,0 +1,98 @@
+"""The command line end to end, as a user runs it: run -> HDF5 (+ XDMF) -> report."""
+
+import json
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import ROOT, SCENES
+
+COARSE = ["--set", "resolution.dx=0.04", "--set", "time.end=0.0015", "--set", "output.frame_every=0.0005"]
+
+
+def taichi_sph(*args, check=True):
+    proc = subprocess.run([sys.executable, "-m", "taichi_sph", *args], capture_output=True, text=True,
+                          cwd=ROOT, timeout=600)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"exit {proc.returncode}\n{proc.stdout}\n{proc.stderr}")
+    return proc
+
+
+@pytest.fixture(scope="module")
+def plate_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "plate.h5"
+    proc = taichi_sph("run", str(SCENES / "plate2d.toml"), *COARSE, "--out", str(out), "--quiet")
+    return out, proc
+
+
+def test_run_writes_a_complete_file(plate_run):
+    out, proc = plate_run
+    assert "particle-steps/s" in proc.stdout and "peak P2" in proc.stdout
+    with h5py.File(out, "r") as f:
+        assert f.attrs["status"] == "complete"
+        assert f.attrs["version"] and f.attrs["arch"] == "cpu" and f.attrs["fp"] == 32
+        assert f.attrs["h"] == pytest.approx(0.052) and f.attrs["particle_mass"] == pytest.approx(1.6)
+        assert f["scene"].attrs["resolution.dx"] == pytest.approx(0.04)
+        assert "[plate]" in f["scene/text"][()].decode()
+        t = f["probes/time"][...]
+        assert np.all(np.diff(t) > 0) and t[-1] >= 0.0015 - 1e-4
+        for name in ("P1", "P2", "P3"):
+            assert f[f"probes/{name}"].shape == t.shape
+        frames = sorted(f["frames"])
+        assert len(frames) >= 4  # t = 0, every 0.5 ms, and the end
+        g = f["frames"][frames[-1]]
+        n = 150 * 25
+        assert g["position"].shape == (n, 2) and g["pressure"].shape == (n,)
+        assert np.all(np.isfinite(g["pressure"][...]))
+    xdmf = out.with_suffix(".xdmf").read_text()
+    assert xdmf.count("<Grid Name=\"frame") == len(frames) and "plate.h5:/frames/" in xdmf
+
+
+def test_report_matches_the_probe_series(plate_run):
+    out, _ = plate_run
+    proc = taichi_sph("report", str(out), "--json")
+    rows = {r["probe"]: r for r in json.loads(proc.stdout)["probes"]}
+    with h5py.File(out, "r") as f:
+        t = f["probes/time"][...]
+        p2 = f["probes/P2"][...]
+    assert rows["P2"]["peak_pa"] == pytest.approx(p2.max())
+    assert rows["P2"]["peak_time"] == pytest.approx(t[np.argmax(p2)])
+    assert 0 < rows["P2"]["impulse_seed_pa_s"] and 0 < rows["P2"]["impulse_integral_pa_s"]
+    text = taichi_sph("report", str(out)).stdout
+    assert "P2" in text and "peak (bar)" in text
+
+
+def test_existing_output_is_not_overwritten(plate_run):
+    out, _ = plate_run
+    before = out.stat().st_mtime_ns
+    proc = taichi_sph("run", str(SCENES / "plate2d.toml"), *COARSE, "--out", str(out), check=False)
+    assert proc.returncode == 2 and "--force" in proc.stderr and "Traceback" not in proc.stderr
+    assert out.stat().st_mtime_ns == before
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["run", "scenes/plate2d.toml", "--set", "resolution.dx=-1"], "resolution.dx"),
+    (["run", "scenes/plate2d.toml", "--arch", "quantum"], "quantum"),
+    (["run", "scenes/plate2d.toml", "--fp", "16"], "--fp"),
+    (["run", "scenes/nope.toml"], "nope.toml"),
+    (["run", "scenes/plate2d.toml", "--set", "plate.velocity"], "plate.velocity"),
+    (["run", "scenes/plate2d.toml", "--out", "/proc/forbidden/x.h5"], "/proc/forbidden"),
+    (["report", "scenes/plate2d.toml"], "plate2d.toml"),
+])
+def test_bad_command_lines_exit_2_without_traceback(args, needle, tmp_path):
+    proc = taichi_sph(*args, check=False)
+    assert proc.returncode == 2, proc.stderr
+    assert needle in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_missing_gpu_backend_is_an_error_not_a_fallback():
+    from conftest import arch_available
+    if arch_available("cuda"):
+        pytest.skip("cuda is present here")
+    proc = taichi_sph("run", "scenes/hydrostatic2d.toml", "--arch", "cuda", "--out", "/tmp/never.h5",
+                      "--force", check=False)
+    assert proc.returncode == 2 and "cuda" in proc.stderr and "not available" in proc.stderr
