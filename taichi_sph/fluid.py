@@ -134,7 +134,7 @@ class FluidModel:
                 drho = 0.0
                 acc = ti.Vector.zero(self.p.real, self.dim)
                 base = self.grid.cell_coord(xi)
-                for row in ti.static(range(self.grid.n_rows)):
+                for row in range(self.grid.n_rows):
                     span = self.grid.row_range(base, row)
                     for j in range(span[0], span[1]):
                         x_ij = xi - self.p.position_s[j]
@@ -179,7 +179,7 @@ class FluidModel:
                 kernel_sum = w0
                 volume_sum = w0 * self.p.inv_density_s[k]
                 base = self.grid.cell_coord(xi)
-                for row in ti.static(range(self.grid.n_rows)):
+                for row in range(self.grid.n_rows):
                     span = self.grid.row_range(base, row)
                     for j in range(span[0], span[1]):
                         x_ij = xi - self.p.position_s[j]
@@ -211,7 +211,7 @@ class FluidModel:
                     near = self.bnd.near_plate(xi, lo, hi)
                 count = 0
                 base = self.grid.cell_coord(xi)
-                for row in ti.static(range(self.grid.n_rows)):
+                for row in range(self.grid.n_rows):
                     span = self.grid.row_range(base, row)
                     for j in range(span[0], span[1]):
                         x_ij = xi - self.p.position_s[j]
@@ -235,7 +235,7 @@ class FluidModel:
         weighted = 0.0
         volume_sum = 0.0
         base = self.grid.cell_coord(x)
-        for row in ti.static(range(self.grid.n_rows)):
+        for row in range(self.grid.n_rows):
             span = self.grid.row_range(base, row)
             for j in range(span[0], span[1]):
                 x_j = self.p.position_s[j]

@@ -122,11 +122,12 @@ class NeighbourGrid:
                 self.sorted_id[j + 1] = item
 
     @ti.func
-    def row_range(self, base, row: ti.template()):
+    def row_range(self, base, row):
         """Slot range [start, end) of one row of cells around cell `base`: the cells
         base + (-reach..reach, offsets of `row` on the other axes). Empty outside the grid.
 
-        Callers loop `for row in ti.static(range(grid.n_rows))`, so each row is unrolled.
+        Callers loop `for row in range(grid.n_rows)`: a run-time loop, because unrolling 25
+        rows (3D) of the pair loop's body makes LLVM take minutes and gigabytes to compile.
         (A single function returning all rows as a local matrix miscompiles on vulkan.)"""
         c = base
         inside = True

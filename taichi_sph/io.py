@@ -63,13 +63,17 @@ class Recorder:
         self.path = Path(path)
         self.scene = scene
         self.sim = sim
+        if not resume:
+            check_writable(self.path, force)
+        try:
+            self.file = h5py.File(self.path, "a" if resume else "w")
+        except OSError as exc:
+            raise OutputError(f"--out {self.path}: cannot be opened for writing ({exc}); "
+                              "is another run writing it?") from None
         if resume:
-            self.file = h5py.File(self.path, "a")
             self.frame_count = len(self.file["frames"])
             self._truncate_probes(sim.time)
         else:
-            check_writable(self.path, force)
-            self.file = h5py.File(self.path, "w")
             self.frame_count = 0
             self._write_header()
         self.file.attrs["status"] = "running"

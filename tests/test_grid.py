@@ -37,7 +37,7 @@ def grid_neighbours(positions: np.ndarray, tags: np.ndarray, lower, upper, suppo
             if tag[i] != RETIRED:
                 c = 0  # a local counter: this thread alone owns row i
                 base = grid.cell_coord(xs[k])
-                for row in ti.static(range(grid.n_rows)):
+                for row in range(grid.n_rows):
                     span = grid.row_range(base, row)
                     for s in range(span[0], span[1]):
                         d = xs[k] - xs[s]

@@ -19,16 +19,19 @@ Call taichi_sph.backend.init() before making a Renderer; importing this package 
 """
 
 from .errors import NoDisplayError, NoVulkanError, RenderError
-from .frames import Renderer
-from .movie import MovieHook, MovieWriter, movie_hook, render_file
-from .options import FrameOptions, default_pressure_range, default_region
 
-__all__ = ["FrameOptions", "MovieHook", "MovieWriter", "NoDisplayError", "NoVulkanError", "RenderError",
-           "Renderer", "default_pressure_range", "default_region", "movie_hook", "render_file", "view"]
+# The rest loads on first use: `taichi_sph.render.commands` (what cli.py imports to build its
+# parser) must not import Taichi, so `taichi-sph --help` stays quick.
+_LAZY = {"FrameOptions": "options", "default_pressure_range": "options", "default_region": "options",
+         "Renderer": "frames", "MovieHook": "movie", "MovieWriter": "movie", "movie_hook": "movie",
+         "render_file": "movie", "view": "live"}
+
+__all__ = ["NoDisplayError", "NoVulkanError", "RenderError", *_LAZY]
 
 
-def view(*args, **kwargs):
-    """The live window (taichi_sph.render.live.view)."""
-    from .live import view as live_view
+def __getattr__(name):
+    if name in _LAZY:
+        from importlib import import_module
 
-    return live_view(*args, **kwargs)
+        return getattr(import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

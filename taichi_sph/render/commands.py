@@ -125,12 +125,13 @@ def hook_from_args(args, sim):
 # -- handlers ----------------------------------------------------------------------------------------------
 
 def cmd_render(args) -> int:
-    from .movie import render_file
-
-    options = frame_options(args)
+    options = frame_options(args)  # options first: a bad value is reported before Taichi loads
     out = Path(args.out) if args.out else Path("renders") / f"{Path(args.file).stem}.mp4"
     stills = parse_times(args.stills) if args.stills else ()
-    result = render_file(args.file, out, fps=parse_fps(args.fps), size=options.size, stills=stills,
+    fps = parse_fps(args.fps)
+    from .movie import render_file
+
+    result = render_file(args.file, out, fps=fps, size=options.size, stills=stills,
                          arch=args.arch, options=options, progress=True)
     print(f"{args.file}: {result['frames']} frames -> {result['out']}")
     for path in result["stills"]:
@@ -149,6 +150,15 @@ def cmd_view(args) -> int:
         if not str(args.max_frames).isdigit() or int(args.max_frames) < 1:
             raise usage_error(f"--max-frames {args.max_frames}: expected a whole number >= 1")
         max_frames = int(args.max_frames)
+    if args.screenshot:
+        shot = Path(args.screenshot)
+        if shot.suffix.lower() != ".png":
+            raise usage_error(f"--screenshot {shot}: expected a file name ending in .png")
+        try:
+            shot.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise usage_error(f"--screenshot {shot}: cannot create the folder {shot.parent} "
+                              f"({exc.strerror or exc})") from None
     scene = scene_mod.load(args.scene, list(args.set))
     backend.init(args.arch, _fp(args.fp))
     result = view(scene, size=options.size, options=options, max_frames=max_frames, screenshot=args.screenshot)

@@ -50,12 +50,17 @@ def apply_key(state: ViewState, key: str, n_looks: int) -> ViewState:
 
 
 class StepRate:
-    """Steps per second of stepping wall time, over the last second or so."""
+    """Steps per second of stepping wall time, over the last second or so; the first batch,
+    which compiles the step kernel, is left out."""
 
     def __init__(self):
         self.steps, self.seconds, self.rate = 0, 0.0, 0.0
+        self.compiled = False
 
     def add(self, steps: int, seconds: float) -> None:
+        if not self.compiled:
+            self.compiled = True
+            return
         self.steps += steps
         self.seconds += seconds
         if self.seconds >= 1.0:
@@ -90,7 +95,9 @@ def view(scene, size: tuple[int, int] = (1280, 720), options: FrameOptions | Non
     renderer = Renderer(sim, replace(options or FrameOptions(), size=tuple(size)), window=window)
     looks = LOOKS_3D if scene.dim == 3 else LOOKS_2D
     gui = window.get_gui()
-    state, rate, message, frames = ViewState(), StepRate(), "", 0
+    opts = renderer.options
+    state = ViewState(look=looks.index((opts.mode, opts.colour_by if opts.mode == "particles" else "pressure")))
+    rate, message, frames = StepRate(), "", 0
     panel = (min(0.98, PANEL_PX[0] / size[0]), min(0.98, PANEL_PX[1] / size[1]))  # width, height fractions
     try:
         while window.running:

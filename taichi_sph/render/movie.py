@@ -39,7 +39,8 @@ class MovieWriter:
             self.writer = imageio.get_writer(
                 self.path, format="FFMPEG", mode="I", fps=fps, codec="libx264", pixelformat="yuv420p",
                 macro_block_size=1,  # the size is even already; 16 would make imageio resize frames
-                ffmpeg_log_level="error", output_params=["-crf", "18"])
+                quality=7,  # imageio's 0..10 scale: libx264 crf 15, crisp colour edges
+                ffmpeg_log_level="error")
         except Exception as exc:  # imageio raises plain exceptions for a missing ffmpeg or a bad path
             raise RenderError(f"{self.path}: cannot start the movie encoder ({exc})") from None
 

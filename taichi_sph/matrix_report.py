@@ -1,0 +1,620 @@
+"""A report over a set of plate-impact runs, beside the seed paper and the experiment.
+
+The seed paper (Sdiq, Graham & Hughes) reports its 2D flat-plate matrix (V = 4, 5, 7 m/s;
+aeration 0, 0.78, 1.02, 1.6 %) as peak pressures at P1-P3 next to the FROTH experiment
+(Tables 1-4) and pressure impulses for pure water (Table 5). This module puts a set of our
+run files in the same layout so the two can be read side by side, and adds what the seed
+does not show but the physics section of DESIGN.md asks for: the acoustic check on P2 (the
+pressure over the acoustic phase against rho0 c0 V (1 + 2V/c0)) and the cost of each run.
+
+Cases are identified from what each file records (scene values plate.velocity,
+fluid.aeration and the derived c0 attribute), never from file names, so renamed or
+hand-made runs are reported correctly. Reference values come from the seed's tables in
+``../shared/reference`` (override with the environment variable TAICHI_SPH_REFERENCE_DIR);
+a case with no published value shows '-' (Markdown) or an empty cell (CSV).
+
+    report = build_report(["runs/plate2d_V4_a0.h5", ...])
+    markdown = write_report(report, "runs/report")  # report.md, peaks.csv, impulses.csv, ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from . import analysis
+from .io import RunFile, read_run
+
+__all__ = [
+    "ReferenceDataError",
+    "PeakReference",
+    "ImpulseReference",
+    "ReferenceTables",
+    "ProbePeak",
+    "ProbeImpulse",
+    "CaseReport",
+    "Report",
+    "reference_dir",
+    "load_reference",
+    "same_aeration",
+    "case_report",
+    "build_report",
+    "render_markdown",
+    "write_report",
+    "add_parser",
+    "cmd_matrix_report",
+]
+
+REFERENCE_ENV = "TAICHI_SPH_REFERENCE_DIR"
+PEAKS_CSV = "plate_peak_pressures.csv"
+IMPULSES_CSV = "plate_pressure_impulses.csv"
+PA_PER_BAR = 1.0e5
+PERCENT = 100.0
+# Aeration fractions closer than this are the same level (the CSV gives 2 decimals of a percent).
+AERATION_TOLERANCE = 1.0e-7
+# Velocities (m/s) closer than this are the same case.
+VELOCITY_TOLERANCE = 1.0e-9
+# The pulse bounds of an impulse sit where p falls to this fraction of the peak (report's default).
+DEFAULT_THRESHOLD = 0.1
+# The acoustic check reads P2, the plate centre (scenes/plate2d.toml).
+ACOUSTIC_PROBE = "P2"
+MISSING = "-"
+
+
+class ReferenceDataError(ValueError):
+    """The seed's reference tables cannot be found or read."""
+
+
+# --------------------------------------------------------------------------- reference data
+
+
+@dataclass(frozen=True)
+class PeakReference:
+    """One row of seed Tables 1-4: peak gauge pressure (bar), None where nothing was published."""
+
+    aeration: float  # air volume fraction (0.0078 is 0.78 %)
+    sound_speed: float  # the c0 the seed used for this aeration level (m/s)
+    velocity: float  # m/s
+    probe: str
+    experiment_bar: float | None
+    seed_sph_bar: float | None
+
+
+@dataclass(frozen=True)
+class ImpulseReference:
+    """One row of seed Table 5 (pure water): pressure impulse (Pa s)."""
+
+    velocity: float
+    probe: str
+    experiment_pa_s: float | None
+    seed_sph_pa_s: float | None
+
+
+def same_aeration(a: float, b: float) -> bool:
+    """Whether two air volume fractions are the same aeration level."""
+    return math.isclose(a, b, rel_tol=0.0, abs_tol=AERATION_TOLERANCE)
+
+
+def _same_velocity(a: float, b: float) -> bool:
+    return math.isclose(a, b, rel_tol=0.0, abs_tol=VELOCITY_TOLERANCE)
+
+
+@dataclass(frozen=True)
+class ReferenceTables:
+    """The seed's Tables 1-5 as read from the reference directory."""
+
+    directory: Path
+    peaks: tuple[PeakReference, ...]
+    impulses: tuple[ImpulseReference, ...]
+
+    def seed_sound_speeds(self) -> dict[float, float]:
+        """Aeration fraction -> the c0 (m/s) the seed used for it, in the order of the table."""
+        speeds: dict[float, float] = {}
+        for row in self.peaks:
+            if not any(same_aeration(row.aeration, a) for a in speeds):
+                speeds[row.aeration] = row.sound_speed
+        return speeds
+
+    def seed_sound_speed(self, aeration: float) -> float | None:
+        return next((c for a, c in self.seed_sound_speeds().items() if same_aeration(a, aeration)), None)
+
+    def peak(self, aeration: float, velocity: float, probe: str) -> PeakReference | None:
+        return next((r for r in self.peaks if same_aeration(r.aeration, aeration)
+                     and _same_velocity(r.velocity, velocity) and r.probe == probe), None)
+
+    def impulse(self, velocity: float, probe: str) -> ImpulseReference | None:
+        return next((r for r in self.impulses
+                     if _same_velocity(r.velocity, velocity) and r.probe == probe), None)
+
+
+def reference_dir() -> Path:
+    """Where the seed's tables live: $TAICHI_SPH_REFERENCE_DIR, else ../shared/reference
+    beside the repository (the layout DESIGN.md describes)."""
+    env = os.environ.get(REFERENCE_ENV)
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[2] / "shared" / "reference"
+
+
+def _csv_rows(path: Path) -> list[dict[str, str]]:
+    """Rows of a reference CSV; lines starting with '#' are comments."""
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise ReferenceDataError(f"reference table {path}: cannot be read ({exc.strerror}); set "
+                             f"{REFERENCE_ENV} to the directory holding {PEAKS_CSV}") from None
+    return list(csv.DictReader(line for line in lines if line.strip() and not line.startswith("#")))
+
+
+def _optional_float(path: Path, row: dict[str, str], column: str) -> float | None:
+    text = (row.get(column) or "").strip()
+    if not text:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise ReferenceDataError(f"reference table {path}: {column} = {text!r} is not a number") from None
+
+
+def _required_float(path: Path, row: dict[str, str], column: str) -> float:
+    value = _optional_float(path, row, column)
+    if value is None:
+        raise ReferenceDataError(f"reference table {path}: a row has no {column}")
+    return value
+
+
+def load_reference(directory: str | Path | None = None) -> ReferenceTables:
+    """Read seed Tables 1-4 (peaks) and 5 (impulses) from `directory` (default reference_dir())."""
+    directory = Path(directory) if directory is not None else reference_dir()
+    peaks_path, impulses_path = directory / PEAKS_CSV, directory / IMPULSES_CSV
+    peaks = tuple(
+        PeakReference(aeration=_required_float(peaks_path, r, "aeration_pct") / PERCENT,
+                      sound_speed=_required_float(peaks_path, r, "sound_speed_ms"),
+                      velocity=_required_float(peaks_path, r, "velocity_ms"),
+                      probe=r["probe"].strip(),
+                      experiment_bar=_optional_float(peaks_path, r, "experiment_bar"),
+                      seed_sph_bar=_optional_float(peaks_path, r, "seed_sph_bar"))
+        for r in _csv_rows(peaks_path))
+    impulses = tuple(
+        ImpulseReference(velocity=_required_float(impulses_path, r, "velocity_ms"),
+                         probe=r["probe"].strip(),
+                         experiment_pa_s=_optional_float(impulses_path, r, "experiment_pa_s"),
+                         seed_sph_pa_s=_optional_float(impulses_path, r, "seed_sph_pa_s"))
+        for r in _csv_rows(impulses_path))
+    if not peaks:
+        raise ReferenceDataError(f"reference table {peaks_path}: no rows")
+    return ReferenceTables(directory=directory, peaks=peaks, impulses=impulses)
+
+
+# --------------------------------------------------------------------------- the report model
+
+
+def _ratio(value: float | None, reference: float | None) -> float | None:
+    if value is None or reference is None or reference == 0 or not math.isfinite(value):
+        return None
+    return value / reference
+
+
+@dataclass(frozen=True)
+class ProbePeak:
+    """Peak gauge pressure of one probe beside the seed's tables (None: not available)."""
+
+    probe: str
+    sim_pa: float | None
+    time: float | None  # s, when the peak occurs
+    experiment_bar: float | None
+    seed_sph_bar: float | None
+
+    @property
+    def sim_bar(self) -> float | None:
+        return None if self.sim_pa is None else self.sim_pa / PA_PER_BAR
+
+    @property
+    def ratio_experiment(self) -> float | None:
+        return _ratio(self.sim_bar, self.experiment_bar)
+
+    @property
+    def ratio_seed(self) -> float | None:
+        return _ratio(self.sim_bar, self.seed_sph_bar)
+
+
+@dataclass(frozen=True)
+class ProbeImpulse:
+    """Pressure impulse of one probe's main pulse: the seed's 1/2 P_max (dt_rise + dt_fall)
+    and the plain integral (Pa s), beside seed Table 5 (pure water only)."""
+
+    probe: str
+    seed_pa_s: float | None
+    integral_pa_s: float | None
+    experiment_pa_s: float | None
+    seed_sph_pa_s: float | None
+    closed: bool = True  # False: the pulse had not fallen back by the end of the series
+
+    @property
+    def ratio_experiment(self) -> float | None:
+        return _ratio(self.seed_pa_s, self.experiment_pa_s)
+
+    @property
+    def ratio_seed(self) -> float | None:
+        return _ratio(self.seed_pa_s, self.seed_sph_pa_s)
+
+
+@dataclass
+class CaseReport:
+    """Everything reported about one run file."""
+
+    run: RunFile
+    velocity: float  # m/s
+    aeration: float  # air volume fraction
+    c0: float  # m/s, the sound speed the run used
+    seed_c0: float | None  # m/s, the seed's c0 for this aeration level
+    rho0: float
+    dx: float | None
+    status: str
+    wall_time: float | None  # s, the run loop (compilation excluded)
+    n_fluid: int | None
+    steps: int | None
+    peaks: list[ProbePeak] = field(default_factory=list)
+    impulses: list[ProbeImpulse] = field(default_factory=list)
+    acoustic: analysis.AcousticCheck | None = None
+    acoustic_note: str = ""
+
+    @property
+    def path(self) -> Path:
+        return self.run.path
+
+    @property
+    def complete(self) -> bool:
+        return self.status == "complete"
+
+    def peak(self, probe: str) -> ProbePeak | None:
+        return next((p for p in self.peaks if p.probe == probe), None)
+
+
+@dataclass
+class Report:
+    """A set of cases (sorted by aeration, c0, velocity) and where the references came from."""
+
+    cases: list[CaseReport]
+    reference: ReferenceTables
+    threshold_fraction: float = DEFAULT_THRESHOLD
+
+    def groups(self) -> list[tuple[float, float, list[CaseReport]]]:
+        """Cases grouped by (aeration, c0): one peak table each, as seed Tables 1-4."""
+        out: list[tuple[float, float, list[CaseReport]]] = []
+        for case in self.cases:
+            if out and same_aeration(out[-1][0], case.aeration) and math.isclose(out[-1][1], case.c0):
+                out[-1][2].append(case)
+            else:
+                out.append((case.aeration, case.c0, [case]))
+        return out
+
+    def velocities(self) -> list[float]:
+        return sorted({c.velocity for c in self.cases})
+
+
+# --------------------------------------------------------------------------- building it
+
+
+def _number(value, what: str, path: Path) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{path}: {what} = {value!r} is not a number") from None
+    return out
+
+
+def _optional_attr(attrs: dict, key: str, kind=float):
+    value = attrs.get(key)
+    return None if value is None else kind(value)
+
+
+def _probe_peaks(run: RunFile, aeration: float, velocity: float,
+                 reference: ReferenceTables) -> list[ProbePeak]:
+    rows = []
+    for name, p in run.probes.items():
+        ref = reference.peak(aeration, velocity, name)
+        sim_pa = time = None
+        if len(p) >= 1:
+            i = int(np.argmax(p))
+            sim_pa, time = float(p[i]), float(run.time[i])
+        rows.append(ProbePeak(probe=name, sim_pa=sim_pa, time=time,
+                              experiment_bar=ref.experiment_bar if ref else None,
+                              seed_sph_bar=ref.seed_sph_bar if ref else None))
+    return rows
+
+
+def _probe_impulses(run: RunFile, aeration: float, velocity: float, reference: ReferenceTables,
+                    threshold_fraction: float) -> list[ProbeImpulse]:
+    rows = []
+    for name, p in run.probes.items():
+        # Table 5 is pure water only.
+        ref = reference.impulse(velocity, name) if same_aeration(aeration, 0.0) else None
+        seed = integral = None
+        closed = True
+        if len(p) >= 2 and np.max(p) > 0:
+            imp = analysis.pressure_impulse(run.time, p, threshold_fraction=threshold_fraction)
+            seed, integral = imp.seed, imp.integral
+            closed = imp.t_end < run.time[-1]
+        rows.append(ProbeImpulse(probe=name, seed_pa_s=seed, integral_pa_s=integral,
+                                 experiment_pa_s=ref.experiment_pa_s if ref else None,
+                                 seed_sph_pa_s=ref.seed_sph_pa_s if ref else None, closed=closed))
+    return rows
+
+
+def _acoustic(run: RunFile, rho0: float, c0: float, velocity: float,
+              half_width: float) -> tuple[analysis.AcousticCheck | None, str]:
+    """The acoustic check on P2, or None and the reason it cannot be made."""
+    p = run.probes.get(ACOUSTIC_PROBE)
+    if p is None:
+        return None, f"no probe {ACOUSTIC_PROBE}"
+    try:
+        return analysis.acoustic_check(run.time, p, rho0, c0, velocity, half_width), ""
+    except ValueError as exc:
+        return None, str(exc)
+
+
+def case_report(run: RunFile, reference: ReferenceTables,
+                threshold_fraction: float = DEFAULT_THRESHOLD) -> CaseReport:
+    """Report one run file, its case taken from the scene values it records."""
+    sv, attrs = run.scene_values, run.attrs
+    velocity = _number(sv.get("plate.velocity"), "plate.velocity", run.path)
+    aeration = _number(sv.get("fluid.aeration", 0.0), "fluid.aeration", run.path)
+    # The derived attribute is numeric even when the scene says c0 = "brennen".
+    c0 = _number(attrs.get("c0", sv.get("fluid.c0")), "c0", run.path)
+    rho0 = _number(sv.get("fluid.rho0"), "fluid.rho0", run.path)
+    half_width = _number(sv.get("plate.width"), "plate.width", run.path) / 2
+    case = CaseReport(
+        run=run, velocity=velocity, aeration=aeration, c0=c0,
+        seed_c0=reference.seed_sound_speed(aeration), rho0=rho0,
+        dx=_optional_attr(sv, "resolution.dx"), status=str(attrs.get("status", "unknown")),
+        wall_time=_optional_attr(attrs, "wall_time"), n_fluid=_optional_attr(attrs, "n_fluid", int),
+        steps=_optional_attr(attrs, "steps", int),
+        peaks=_probe_peaks(run, aeration, velocity, reference),
+        impulses=_probe_impulses(run, aeration, velocity, reference, threshold_fraction))
+    case.acoustic, case.acoustic_note = _acoustic(run, rho0, c0, velocity, half_width)
+    return case
+
+
+def build_report(files: Iterable[str | Path | RunFile], reference: ReferenceTables | None = None,
+                 threshold_fraction: float = DEFAULT_THRESHOLD) -> Report:
+    """Read every run file (paths or RunFile) and report it against the seed's tables."""
+    reference = reference or load_reference()
+    runs = [f if isinstance(f, RunFile) else read_run(f) for f in files]
+    cases = [case_report(r, reference, threshold_fraction) for r in runs]
+    cases.sort(key=lambda c: (c.aeration, c.c0, c.velocity, str(c.path)))
+    return Report(cases=cases, reference=reference, threshold_fraction=threshold_fraction)
+
+
+# --------------------------------------------------------------------------- Markdown
+
+
+def _fmt(value: float | None, spec: str) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return MISSING
+    return format(value, spec)
+
+
+def _table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return lines
+
+
+def _pct(aeration: float) -> str:
+    return format(round(aeration * PERCENT, 6), "g")
+
+
+def _same_case(a: CaseReport, b: CaseReport) -> bool:
+    return (_same_velocity(a.velocity, b.velocity) and same_aeration(a.aeration, b.aeration)
+            and math.isclose(a.c0, b.c0))
+
+
+def _case_cell(case: CaseReport, report: Report) -> str:
+    """The velocity, with the file name where another run has the same case and the status
+    where the run did not complete."""
+    text = format(case.velocity, "g")
+    if sum(_same_case(case, other) for other in report.cases) > 1:
+        text += f" [{case.path.name}]"
+    return text if case.complete else f"{text} ({case.status.split(':')[0]})"
+
+
+def _runs_section(report: Report) -> list[str]:
+    rows = [(c.path.name, format(c.velocity, "g"), _pct(c.aeration), format(c.c0, "g"),
+             _fmt(c.dx, "g"), c.status, _fmt(c.n_fluid, "d"), _fmt(c.steps, "d"), _fmt(c.wall_time, ".1f"))
+            for c in report.cases]
+    return ["## Runs", "",
+            *_table(("file", "V (m/s)", "aeration (%)", "c0 (m/s)", "dx (m)", "status", "fluid particles",
+                     "steps", "wall time (s)"), rows),
+            "", "Wall time is the run loop, kernel compilation excluded.", ""]
+
+
+def _peak_group_heading(aeration: float, c0: float, seed_c0: float | None) -> str:
+    text = f"### Aeration {_pct(aeration)} %, c0 = {c0:g} m/s"
+    if seed_c0 is None:
+        return text + " (no seed table for this aeration)"
+    if not math.isclose(seed_c0, c0):
+        return text + f" (the seed used c0 = {seed_c0:g} m/s)"
+    return text
+
+
+def _peaks_section(report: Report) -> list[str]:
+    lines = ["## Peak gauge pressure (seed Tables 1-4)", "",
+             "Global maximum of each probe series; experiment: FROTH (Ma et al. 2016).", ""]
+    for aeration, c0, cases in report.groups():
+        rows = [(_case_cell(c, report), p.probe, _fmt(p.sim_bar, ".3f"), _fmt(p.experiment_bar, "g"),
+                 _fmt(p.ratio_experiment, ".2f"), _fmt(p.seed_sph_bar, "g"), _fmt(p.ratio_seed, ".2f"))
+                for c in cases for p in c.peaks]
+        lines += [_peak_group_heading(aeration, c0, cases[0].seed_c0), "",
+                  *_table(("V (m/s)", "probe", "SPH (bar)", "experiment (bar)", "SPH / exp.",
+                           "seed SPH (bar)", "SPH / seed"), rows), ""]
+    return lines
+
+
+def _impulses_section(report: Report) -> list[str]:
+    lines = ["## Pressure impulse, pure water (seed Table 5)", "",
+             f"Main pulse bounded where p falls to {report.threshold_fraction:g} of its peak. "
+             "'seed def.' is 1/2 P_max (dt_rise + dt_fall), as the seed defines it (the ratios use it); "
+             "'integral' is the time integral of p over the same pulse.", ""]
+    water = [c for c in report.cases if same_aeration(c.aeration, 0.0)]
+    if not water:
+        return lines + ["No pure-water run in this set.", ""]
+    rows = [(_case_cell(c, report), i.probe + ("" if i.closed else " *"), _fmt(i.seed_pa_s, ".1f"),
+             _fmt(i.integral_pa_s, ".1f"), _fmt(i.experiment_pa_s, "g"), _fmt(i.ratio_experiment, ".2f"),
+             _fmt(i.seed_sph_pa_s, "g"), _fmt(i.ratio_seed, ".2f"))
+            for c in water for i in c.impulses]
+    lines += _table(("V (m/s)", "probe", "seed def. (Pa s)", "integral (Pa s)", "experiment (Pa s)",
+                     "seed def. / exp.", "seed SPH (Pa s)", "seed def. / seed"), rows)
+    if not all(i.closed for c in water for i in c.impulses):
+        lines += ["", "\\* the pulse had not fallen back by the end of the run: a lower bound."]
+    return lines + [""]
+
+
+def _acoustic_section(report: Report) -> list[str]:
+    lines = ["## Acoustic phase at P2", "",
+             "theory = rho0 c0 V (1 + 2V/c0); the window runs from contact (p first reaches 5 % of theory) "
+             "for (plate width / 2) / c0; ratio = mean over the window / theory; "
+             "overshoot = largest P2 sample in the window / mean.", ""]
+    rows, notes = [], []
+    for c in report.cases:
+        a = c.acoustic
+        window = MISSING if a is None else f"{a.t_contact * 1e3:.3f}-{a.t_relief * 1e3:.3f}"
+        rows.append((_case_cell(c, report), _pct(c.aeration), format(c.c0, "g"),
+                     _fmt(None if a is None else a.theory / PA_PER_BAR, ".3f"),
+                     _fmt(None if a is None else a.mean / PA_PER_BAR, ".3f"),
+                     _fmt(None if a is None else a.ratio, ".3f"),
+                     _fmt(None if a is None else a.peak / PA_PER_BAR, ".3f"),
+                     _fmt(None if a is None else a.overshoot, ".3f"), window))
+        if a is None:
+            notes.append(f"- {c.path.name}: no acoustic check: {c.acoustic_note}")
+    lines += _table(("V (m/s)", "aeration (%)", "c0 (m/s)", "theory (bar)", "mean (bar)", "ratio",
+                     "window peak (bar)", "overshoot", "window (ms)"), rows)
+    return lines + ([""] + notes if notes else []) + [""]
+
+
+def render_markdown(report: Report) -> str:
+    """The report as Markdown: runs, peaks per aeration level, impulses, acoustic check."""
+    lines = ["# Flat-plate impact: simulation beside the seed paper", "",
+             f"{len(report.cases)} run(s); reference tables from {report.reference.directory}.", ""]
+    lines += _runs_section(report) + _peaks_section(report) + _impulses_section(report)
+    lines += _acoustic_section(report)
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- CSV
+
+
+def _csv_value(value):
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return ""
+    return value
+
+
+def _case_columns(c: CaseReport) -> dict:
+    return dict(file=str(c.path), velocity_ms=c.velocity, aeration_pct=round(c.aeration * PERCENT, 6),
+                c0_ms=c.c0, status=c.status)
+
+
+def _peak_rows(report: Report) -> list[dict]:
+    return [dict(_case_columns(c), probe=p.probe, sim_bar=p.sim_bar, peak_time_s=p.time,
+                 experiment_bar=p.experiment_bar, ratio_experiment=p.ratio_experiment,
+                 seed_sph_bar=p.seed_sph_bar, ratio_seed_sph=p.ratio_seed)
+            for c in report.cases for p in c.peaks]
+
+
+def _impulse_rows(report: Report) -> list[dict]:
+    return [dict(_case_columns(c), probe=i.probe, impulse_seed_pa_s=i.seed_pa_s,
+                 impulse_integral_pa_s=i.integral_pa_s, experiment_pa_s=i.experiment_pa_s,
+                 ratio_experiment=i.ratio_experiment, seed_sph_pa_s=i.seed_sph_pa_s,
+                 ratio_seed_sph=i.ratio_seed, pulse_closed=i.closed)
+            for c in report.cases for i in c.impulses]
+
+
+def _acoustic_rows(report: Report) -> list[dict]:
+    rows = []
+    for c in report.cases:
+        a = c.acoustic
+        values = dict(t_contact_s=None, t_relief_s=None, theory_pa=None, mean_pa=None, ratio=None,
+                      window_peak_pa=None, overshoot=None)
+        if a is not None:
+            values = dict(t_contact_s=a.t_contact, t_relief_s=a.t_relief, theory_pa=a.theory, mean_pa=a.mean,
+                          ratio=a.ratio, window_peak_pa=a.peak, overshoot=a.overshoot)
+        rows.append(dict(_case_columns(c), probe=ACOUSTIC_PROBE, **values, note=c.acoustic_note))
+    return rows
+
+
+def _run_rows(report: Report) -> list[dict]:
+    return [dict(_case_columns(c), dx_m=c.dx, n_fluid=c.n_fluid, steps=c.steps, wall_time_s=c.wall_time)
+            for c in report.cases]
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    if not rows:
+        path.write_text("")
+        return
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows({k: _csv_value(v) for k, v in row.items()} for row in rows)
+
+
+def write_report(report: Report, out_dir: str | Path) -> str:
+    """Write report.md, peaks.csv, impulses.csv, acoustic.csv and runs.csv into out_dir
+    (created if needed); return the Markdown text."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    text = render_markdown(report)
+    (out_dir / "report.md").write_text(text + "\n")
+    _write_csv(out_dir / "peaks.csv", _peak_rows(report))
+    _write_csv(out_dir / "impulses.csv", _impulse_rows(report))
+    _write_csv(out_dir / "acoustic.csv", _acoustic_rows(report))
+    _write_csv(out_dir / "runs.csv", _run_rows(report))
+    return text
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def add_parser(subparsers) -> None:
+    """Register `taichi-sph matrix-report FILES... --out DIR`."""
+    q = subparsers.add_parser("matrix-report", help="tables (and plots) over a set of plate runs, "
+                                                    "beside the seed paper and the experiment")
+    q.add_argument("files", nargs="+", metavar="FILE.h5", help="run files (cases read from their scene values)")
+    q.add_argument("--out", required=True, metavar="DIR",
+                   help="directory for report.md, peaks.csv, impulses.csv, acoustic.csv, runs.csv and plots")
+    q.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD,
+                   help=f"impulse pulse bounds at this fraction of the peak (default {DEFAULT_THRESHOLD:g})")
+    q.add_argument("--reference", metavar="DIR",
+                   help=f"directory of the seed's tables (default ${REFERENCE_ENV} or ../shared/reference)")
+    q.add_argument("--plots", action=argparse.BooleanOptionalAction, default=True,
+                   help="write PNG plots (default on; --no-plots to skip)")
+
+
+def cmd_matrix_report(args) -> int:
+    """Build the report, write it to --out, print the Markdown (and the plot notes)."""
+    from .cli import UsageError
+
+    if not 0 <= args.threshold < 1:
+        raise UsageError(f"--threshold {args.threshold}: expected a fraction in [0, 1)")
+    try:
+        reference = load_reference(args.reference)
+        report = build_report(args.files, reference=reference, threshold_fraction=args.threshold)
+    except (ReferenceDataError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    text = write_report(report, args.out)
+    print(text)
+    if args.plots:
+        from .plots import write_plots
+        notes: list[str] = []
+        paths = write_plots(report, args.out, notes=notes)
+        print(f"plots: {len(paths)} written to {args.out}")
+        for note in notes:
+            print(f"  note: {note}")
+    return 0

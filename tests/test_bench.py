@@ -1,0 +1,39 @@
+"""The benchmark runs at a tiny size and reports every field, consistently."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+
+FIELDS = ("case", "arch", "fp", "dx", "fluid", "ghosts", "mean_neighbours", "steps", "compile_s", "wall_s",
+          "steps_per_s", "particle_steps_per_s", "phase_s", "phase_total_s", "phased_step_s",
+          "host_peak_rss_mb", "device_field_mb", "device_bytes_per_particle")
+
+
+def test_bench_json_has_every_field_and_phases_add_up():
+    proc = subprocess.run([sys.executable, "-m", "taichi_sph", "bench", "--case", "plate2d", "--dx", "0.04",
+                           "--steps", "30", "--warmup", "5", "--json"],
+                          capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout[proc.stdout.index("{"):])
+    for name in FIELDS:
+        assert name in result, name
+    assert result["fluid"] == 150 * 25 and result["ghosts"] > 0
+    assert result["particle_steps_per_s"] > 0 and result["steps"] == 30
+    assert result["particle_steps_per_s"] == pytest.approx(result["fluid"] * result["steps"] / result["wall_s"])
+    # 2D, h = 1.3 dx: about pi (2.6)^2 = 21 neighbours in the bulk, fewer at the surface
+    assert 12 < result["mean_neighbours"] < 24
+    for phase in ("ghosts", "grid", "rates", "probes", "integrate", "host", "output"):
+        assert result["phase_s"][phase] >= 0, phase
+    assert result["phase_s"]["rates"] > 0
+    # the phases account for the split run's wall time: nothing large goes unmeasured
+    assert result["phase_total_s"] == pytest.approx(result["phased_step_s"], rel=0.10)
+
+
+def test_bench_refuses_an_unknown_case():
+    proc = subprocess.run([sys.executable, "-m", "taichi_sph", "bench", "--case", "nonesuch"],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 2 and "nonesuch" in proc.stderr and "Traceback" not in proc.stderr

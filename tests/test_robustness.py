@@ -1,0 +1,130 @@
+"""Failing loudly and losing nothing: blow-ups, kills, interrupts and resumes."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from taichi_sph import scene
+from taichi_sph.solver import INSIDE_PLATE, BlowUp, Simulation
+
+from conftest import ROOT, SCENES
+
+COARSE = ["--set", "resolution.dx=0.04"]
+
+
+def start(*args):
+    return subprocess.Popen([sys.executable, "-m", "taichi_sph", *args], cwd=ROOT, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def wait_for(path, predicate, timeout=300):
+    """Poll a file being written by another process until predicate(h5file) holds."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if path.exists():
+            try:
+                with h5py.File(path, "r", locking=False) as f:
+                    if predicate(f):
+                        return
+            except (OSError, KeyError):
+                pass
+        time.sleep(0.2)
+    raise AssertionError(f"{path}: condition not reached in {timeout} s")
+
+
+def probe_series(path):
+    with h5py.File(path, "r") as f:
+        return {k: f["probes"][k][...] for k in f["probes"]}
+
+
+def test_unstable_scene_stops_with_when_and_where(tmp_path):
+    # Mach 0.8: the plate at 4 m/s into water whose sound speed is 5 m/s cannot stay weakly compressible
+    out = tmp_path / "unstable.h5"
+    proc = subprocess.run([sys.executable, "-m", "taichi_sph", "run", str(SCENES / "plate2d.toml"), *COARSE,
+                           "--set", "fluid.c0=5", "--set", "time.end=0.05", "--out", str(out), "--quiet"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 3, proc.stderr
+    assert "blow-up at step" in proc.stderr and "particle" in proc.stderr and "Traceback" not in proc.stderr
+    with h5py.File(out, "r") as f:
+        status = f.attrs["status"]
+        assert status.startswith("failed: blow-up at step")
+        n = f["probes/time"].shape[0]
+        assert n == f.attrs["failure_step"] + 1 and n > 1  # every step up to the failing one
+        assert np.all(np.isfinite(f["probes/P2"][...]))
+
+
+def test_particle_inside_the_plate_is_reported(cpu):
+    s = scene.load(SCENES / "plate2d.toml", ["resolution.dx=0.04", "plate.thickness=0.2"])
+    sim = Simulation(s)
+    state = sim.state()
+    k = 5
+    centre = (s.plate_centre[0], s.plate_bottom0 + 0.1)
+    state["position"][k] = centre
+    sim.set_state(state["position"], state["velocity"], state["density"], state["tag"], time=0.0, step=0)
+    with pytest.raises(BlowUp) as err:
+        sim.step()
+    assert err.value.code == INSIDE_PLATE and err.value.particle == k
+    assert "entered the plate" in str(err.value) and "particle 5" in str(err.value)
+
+
+def test_killed_run_leaves_a_readable_file(tmp_path):
+    out = tmp_path / "killed.h5"
+    proc = start("run", str(SCENES / "plate2d.toml"), *COARSE, "--set", "time.end=1.0",
+                 "--set", "output.frame_every=0.0005", "--out", str(out), "--quiet")
+    try:
+        wait_for(out, lambda f: len(f["frames"]) >= 3)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    with h5py.File(out, "r") as f:
+        frames = sorted(f["frames"])
+        assert len(frames) >= 3
+        for key in frames[:3]:
+            g = f["frames"][key]
+            assert g["position"].shape == (150 * 25, 2) and np.all(np.isfinite(g["pressure"][...]))
+        assert f.attrs["status"] == "running"  # it never got to say otherwise
+        assert f["probes/time"].shape == f["probes/P2"].shape
+
+
+def test_interrupted_run_resumes_bit_for_bit(tmp_path):
+    args = [str(SCENES / "plate2d.toml"), *COARSE, "--set", "time.end=0.004", "--quiet"]
+    reference = tmp_path / "reference.h5"
+    subprocess.run([sys.executable, "-m", "taichi_sph", "run", *args, "--out", str(reference)],
+                   cwd=ROOT, check=True, capture_output=True, timeout=600)
+
+    out = tmp_path / "interrupted.h5"
+    proc = start("run", *args, "--out", str(out))
+    wait_for(out, lambda f: f["probes/time"].shape[0] >= 256)  # one probe chunk is on disk
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=300)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the interrupt arrived")
+    assert proc.returncode == 130 and f"--resume {out}" in stderr
+    with h5py.File(out, "r") as f:
+        assert f.attrs["status"] == "interrupted"
+
+    resumed = subprocess.run([sys.executable, "-m", "taichi_sph", "run", "--resume", str(out), "--quiet"],
+                             cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert resumed.returncode == 0, resumed.stderr
+    want, got = probe_series(reference), probe_series(out)
+    assert got["time"].shape == want["time"].shape
+    for name in want:  # cpu sums in a fixed order: the resumed series is the same to the bit
+        np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+    with h5py.File(out, "r") as f:
+        assert f.attrs["status"] == "complete"
+
+
+def test_resume_of_a_complete_run_is_refused(tmp_path):
+    out = tmp_path / "done.h5"
+    subprocess.run([sys.executable, "-m", "taichi_sph", "run", str(SCENES / "hydrostatic2d.toml"),
+                    "--set", "time.end=0.002", "--out", str(out), "--quiet"], cwd=ROOT, check=True,
+                   capture_output=True, timeout=600)
+    proc = subprocess.run([sys.executable, "-m", "taichi_sph", "run", "--resume", str(out)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "already complete" in proc.stderr
