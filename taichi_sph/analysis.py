@@ -316,3 +316,22 @@ def relative_error(value: float, reference: float) -> float:
     if reference == 0:
         raise ValueError("relative_error: reference is 0, the relative error is undefined")
     return (value - reference) / reference
+
+
+def impact_window(t: np.ndarray, p: np.ndarray, rho0: float, c0: float, v: float, depth: float,
+                  contact_fraction: float = 0.05) -> np.ndarray:
+    """Boolean mask of the impact: from first contact until the floor's echo can return.
+
+    Contact is where p first reaches contact_fraction * acoustic_theory(rho0, c0, v); the
+    compression wave then needs 2 depth / c0 to reach the tank floor and come back. Later
+    events (echoes, the water leaving the plate at cavitation and hitting it again) belong
+    to the tank, not to the impact that the seed's tables report. An empty mask when the
+    probe never sees contact.
+    """
+    t, p = _series(t, p)
+    level = contact_fraction * acoustic_theory(rho0, c0, v)
+    try:
+        start = contact_time(t, p, level)
+    except ValueError:
+        return np.zeros(len(t), dtype=bool)
+    return (t >= start - 1e-12) & (t <= start + 2.0 * depth / c0)

@@ -55,6 +55,10 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene key")
     bench.add_argument("--json", action="store_true", help="machine-readable output")
     backend_args(bench)
+
+    from . import matrix_report, sweep
+    sweep.add_parser(sub)
+    matrix_report.add_parser(sub)
     return p
 
 
@@ -116,10 +120,13 @@ def cmd_report(args) -> int:
         print(to_json(dict(file=str(args.file), status=run_file.attrs.get("status"), probes=rows)))
         return 0
     print(f"{args.file}: {run_file.attrs.get('status')}, {len(run_file.time)} probe samples")
-    print(f"{'probe':>10} {'peak (bar)':>11} {'t_peak (s)':>11} {'seed impulse (Pa s)':>20} {'integral (Pa s)':>16}")
+    print(f"{'probe':>10} {'peak (bar)':>11} {'t_peak (s)':>11} {'seed impulse (Pa s)':>20} "
+          f"{'integral (Pa s)':>16} {'impact peak (bar)':>18} {'t_impact (s)':>13}")
     for r in rows:
+        impact = r.get("impact_peak_pa", float("nan")) / 1e5
         print(f"{r['probe']:>10} {r['peak_pa'] / 1e5:11.4f} {r['peak_time']:11.6f} "
-              f"{r['impulse_seed_pa_s']:20.3f} {r['impulse_integral_pa_s']:16.3f}")
+              f"{r['impulse_seed_pa_s']:20.3f} {r['impulse_integral_pa_s']:16.3f} "
+              f"{impact:18.4f} {r.get('impact_peak_time', float('nan')):13.6f}")
     return 0
 
 
@@ -136,7 +143,18 @@ def cmd_bench(args) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "report": cmd_report, "bench": cmd_bench}
+def cmd_sweep(args) -> int:
+    from .sweep import cmd_sweep as sweep_command
+    return sweep_command(args)
+
+
+def cmd_matrix_report(args) -> int:
+    from .matrix_report import cmd_matrix_report as report_command
+    return report_command(args)
+
+
+COMMANDS = {"run": cmd_run, "report": cmd_report, "bench": cmd_bench,
+            "sweep": cmd_sweep, "matrix-report": cmd_matrix_report}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -322,8 +322,9 @@ def _probe_peaks(run: RunFile, aeration: float, velocity: float,
     for name, p in run.probes.items():
         ref = reference.peak(aeration, velocity, name)
         sim_pa = time = None
-        if len(p) >= 1:
-            i = int(np.argmax(p))
+        window = _impact(run, name)
+        if window.any():
+            i = int(np.flatnonzero(window)[np.argmax(p[window])])
             sim_pa, time = float(p[i]), float(run.time[i])
         rows.append(ProbePeak(probe=name, sim_pa=sim_pa, time=time,
                               experiment_bar=ref.experiment_bar if ref else None,
@@ -339,14 +340,25 @@ def _probe_impulses(run: RunFile, aeration: float, velocity: float, reference: R
         ref = reference.impulse(velocity, name) if same_aeration(aeration, 0.0) else None
         seed = integral = None
         closed = True
-        if len(p) >= 2 and np.max(p) > 0:
-            imp = analysis.pressure_impulse(run.time, p, threshold_fraction=threshold_fraction)
+        window = _impact(run, name)
+        if window.sum() >= 2 and np.max(p[window]) > 0:
+            t = run.time[window]
+            imp = analysis.pressure_impulse(t, p[window], threshold_fraction=threshold_fraction)
             seed, integral = imp.seed, imp.integral
-            closed = imp.t_end < run.time[-1]
+            closed = imp.t_end < t[-1]
         rows.append(ProbeImpulse(probe=name, seed_pa_s=seed, integral_pa_s=integral,
                                  experiment_pa_s=ref.experiment_pa_s if ref else None,
                                  seed_sph_pa_s=ref.seed_sph_pa_s if ref else None, closed=closed))
     return rows
+
+
+def _impact(run: RunFile, probe: str) -> np.ndarray:
+    """The impact part of a probe's series (analysis.impact_window): from contact until the
+    floor's echo returns. The seed's tables report the impact, not later tank events."""
+    sv = run.scene_values
+    return analysis.impact_window(run.time, run.probes[probe], float(sv.get("fluid.rho0", 1000.0)),
+                                  float(run.attrs["c0"]), float(sv["plate.velocity"]),
+                                  float(sv["tank.water_depth"]))
 
 
 def _acoustic(run: RunFile, rho0: float, c0: float, velocity: float,

@@ -164,7 +164,7 @@ def run(scene, out: str | Path, *, force: bool = False, resume: bool = False, pr
         for s, handler in previous.items():
             signal.signal(s, handler)
     bar.done()
-    wall = clock.perf_counter() - (loop_start or clock.perf_counter())
+    wall = (clock.perf_counter() - loop_start) if loop_start is not None else 0.0
     steps = sim.step_count - steps_at_start
     counts = sim.counts()
     summary = Summary(scene=scene.info.name, out=str(out), fluid=counts["fluid"], ghosts=counts["ghosts"],

@@ -38,7 +38,7 @@ def plate_scene():
 
 
 def tiny_3d_scene():
-    """8 x 12 x 6 particles at dx = 0.05 m under a 0.2 m square plate just above the water."""
+    """12 x 8 x 6 particles at dx = 0.05 m, under a 0.2 m square plate just above the water."""
     return scene_mod.from_dict(dict(
         scene=dict(name="tiny3d", dim=3), tank=dict(length=0.6, width=0.4, water_depth=0.3, height=0.5),
         resolution=dict(dx=0.05), fluid=dict(c0=40.0),
@@ -279,6 +279,35 @@ def test_hook_writes_a_frame_per_interval_and_the_stills(hydro_run):
     assert stills == ["hydro_t0.0100.png", "hydro_t0.0190.png"]
 
 
+def test_run_options_make_a_hook(tmp_path):
+    """`run --movie ... --stills ...` as cli.py wires it: add_run_options + hook_from_args."""
+    import argparse
+
+    from taichi_sph.cli import UsageError
+    from taichi_sph.render.commands import add_run_options, hook_from_args
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--out")
+    add_run_options(parser)
+    sim = simulation(hydro_scene())
+    assert hook_from_args(parser.parse_args([]), sim) is None
+    movie = tmp_path / "m.mp4"
+    args = parser.parse_args(["--movie", str(movie), "--stills", "0", "--size", "160x120", "--fps", "10",
+                              "--movie-every", "1e-4", "--range", "0,0.05", "--mode", "particles"])
+    hook = hook_from_args(args, sim)
+    try:
+        assert hook.renderer.options.pressure_range == (0.0, 5e3) and hook.renderer.options.mode == "particles"
+        hook(sim)
+    finally:
+        hook.close()
+    assert hook.frames_written == 1 and (tmp_path / "m_t0.0000.png").exists()
+    for bad in (["--movie", str(tmp_path / "m.avi")], ["--stills", "x"], ["--movie", str(movie), "--size", "9x9"],
+                ["--movie", str(movie), "--movie-every", "-1"]):
+        with pytest.raises(UsageError) as err:
+            hook_from_args(parser.parse_args(bad), sim)
+        assert bad[-1] in str(err.value)
+
+
 def test_render_file_rerenders_every_stored_frame(hydro_run, tmp_path):
     import imageio.v2 as imageio
 
@@ -299,7 +328,8 @@ def test_render_file_rerenders_every_stored_frame(hydro_run, tmp_path):
 
 def test_memory_stays_flat_over_300_frames():
     """GGUI caches staging buffers per field object; a renderer that reallocated per frame
-    would grow by ~0.3 MB a frame here. 300 frames may add at most 20 MB of resident memory."""
+    would grow by ~0.3 MB a frame here (~90 MB in all). 300 frames may add at most 8 MB of
+    resident memory (measured: 0 MB)."""
     from taichi_sph.render import FrameOptions, Renderer
 
     def rss_mb():
@@ -314,7 +344,7 @@ def test_memory_stays_flat_over_300_frames():
         for k in range(300):
             r.render(mode=("contour", "particles")[k % 2])
         growth = rss_mb() - before
-    assert growth < 20, f"resident memory grew by {growth:.1f} MB over 300 frames"
+    assert growth < 8, f"resident memory grew by {growth:.1f} MB over 300 frames"
 
 
 # ------------------------------------------------------------------------------ 3D
@@ -334,24 +364,53 @@ def test_3d_views_from_above_and_from_the_side():
     assert red > 150 and green < 80 and blue < 80, "from above, the plate covers the tank's centre"
 
 
-@pytest.mark.slow
 def test_3d_pressure_slice_through_the_plate_centre():
-    """The slice y = plate centre: hydrostatic colours, the plate on top. Compiling the 3D
-    interpolation takes ~2 min on two cores the first time (cached afterwards)."""
+    """The slice y = plate centre: colours decode to rho0 g (H - z), the plate's section is
+    drawn where it is, background above the water."""
     from taichi_sph.render import FrameOptions, Renderer
     from taichi_sph.render.colours import BACKGROUND, PLATE
 
     s = tiny_3d_scene()
     sim = simulation(s)
-    with Renderer(sim, FrameOptions(size=SMALL, mode="contour")) as r:
+    p_floor = 1000 * 9.81 * 0.3
+    with Renderer(sim, FrameOptions(size=SMALL, mode="contour", pressure_range=(0.0, p_floor))) as r:
         image = r.render()
         lay = r.layout
     assert_not_blank(image)
-    t_floor = r.colormap.decode(image[lay.image_index(0.1, 0.02)])[0]
-    t_surface = r.colormap.decode(image[lay.image_index(0.1, 0.28)])[0]
-    assert t_floor > t_surface + 0.3  # 0.42 bar range, 0.03 bar at the floor: pressure grows downwards
+    heights = np.array([0.03, 0.15, 0.27])
+    decoded, distance = r.colormap.decode(np.array([image[lay.image_index(0.1, z)] for z in heights]))
+    assert np.all(distance < 6) and np.abs(decoded - (0.3 - heights) / 0.3).max() < 0.1, decoded
     assert np.array_equal(image[lay.image_index(0.3, s.plate_bottom0 + 0.01)], colour_bytes(PLATE))
-    assert np.array_equal(image[lay.image_index(0.05, 0.45)], colour_bytes(BACKGROUND))
+    assert np.array_equal(image[lay.image_index(0.1, 0.45)], colour_bytes(BACKGROUND))
+
+
+def test_3d_frames_follow_the_simulation():
+    """After a few steps of the plate entering the water, the slice shows the plate lower and
+    the frames change. (The 3D solver is young: a blow-up skips this test with its reason.)"""
+    from dataclasses import replace
+
+    from taichi_sph.render import FrameOptions, Renderer
+    from taichi_sph.render.colours import PLATE
+    from taichi_sph.solver import BlowUp
+
+    s = tiny_3d_scene()
+    s = replace(s, plate=replace(s.plate, gap=0.0))
+    sim = simulation(s)
+    with Renderer(sim, FrameOptions(size=SMALL)) as r:
+        before = r.render()
+        try:
+            for _ in range(12):
+                sim.step()
+        except BlowUp as exc:
+            pytest.skip(f"the 3D solver blew up, not the renderer: {exc}")
+        after, above = r.render(), r.render(mode="particles")
+        lay = r.layout
+    assert_not_blank(after)
+    assert_not_blank(above)
+    bottom = s.plate_bottom(sim.time)
+    assert bottom < s.plate_bottom0 - 0.002
+    assert np.array_equal(after[lay.image_index(0.3, bottom + 0.004)], colour_bytes(PLATE))
+    assert np.abs(after.astype(int) - before.astype(int)).mean() > 1
 
 
 # ------------------------------------------------------------------------------ live view and errors

@@ -60,11 +60,11 @@ def test_unstable_scene_stops_with_when_and_where(tmp_path):
 
 
 def test_particle_inside_the_plate_is_reported(cpu):
-    s = scene.load(SCENES / "plate2d.toml", ["resolution.dx=0.04", "plate.thickness=0.2"])
+    s = scene.load(SCENES / "plate2d.toml", ["resolution.dx=0.04", "plate.thickness=0.15"])
     sim = Simulation(s)
     state = sim.state()
     k = 5
-    centre = (s.plate_centre[0], s.plate_bottom0 + 0.1)
+    centre = (s.plate_centre[0], s.plate_bottom0 + 0.075)
     state["position"][k] = centre
     sim.set_state(state["position"], state["velocity"], state["density"], state["tag"], time=0.0, step=0)
     with pytest.raises(BlowUp) as err:
@@ -93,14 +93,14 @@ def test_killed_run_leaves_a_readable_file(tmp_path):
 
 
 def test_interrupted_run_resumes_bit_for_bit(tmp_path):
-    args = [str(SCENES / "plate2d.toml"), *COARSE, "--set", "time.end=0.004", "--quiet"]
+    args = [str(SCENES / "plate2d.toml"), *COARSE, "--set", "time.end=0.012", "--quiet"]
     reference = tmp_path / "reference.h5"
     subprocess.run([sys.executable, "-m", "taichi_sph", "run", *args, "--out", str(reference)],
                    cwd=ROOT, check=True, capture_output=True, timeout=600)
 
     out = tmp_path / "interrupted.h5"
     proc = start("run", *args, "--out", str(out))
-    wait_for(out, lambda f: f["probes/time"].shape[0] >= 256)  # one probe chunk is on disk
+    wait_for(out, lambda f: len(f["frames"]) >= 3)  # t >= 2 ms of the 12 are on disk
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=300)
     if proc.returncode == 0:

@@ -32,6 +32,14 @@ def box_triangles(lo, hi) -> np.ndarray:
     return c[np.array(tri).ravel()]
 
 
+def triangle_normals(vertices: np.ndarray) -> np.ndarray:
+    """Unit normal of each triangle, repeated for its three vertices (flat shading)."""
+    a, b, c = vertices[0::3], vertices[1::3], vertices[2::3]
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return np.repeat(n, 3, axis=0).astype(np.float32)
+
+
 def box_edges(lo, hi) -> np.ndarray:
     """(24, 3) end points of the 12 edges of an axis-aligned box."""
     x0, y0, z0 = lo
@@ -60,6 +68,8 @@ class CameraRenderer:
         self.centres = ti.Vector.field(3, ti.f32, self.n_fluid)
         self.centre_colours = ti.Vector.field(3, ti.f32, self.n_fluid)
         self.plate_vertices = ti.Vector.field(3, ti.f32, 36)
+        self.plate_normals = ti.Vector.field(3, ti.f32, 36)  # given, so GGUI computes none per frame
+        self.plate_normals.from_numpy(triangle_normals(box_triangles((0, 0, 0), (1, 1, 1))))
         self.tank_edges = ti.Vector.field(3, ti.f32, 24)
         self.tank_edges.from_numpy(box_edges((0.0, 0.0, 0.0), (s.tank.length, s.tank.width, s.tank.height)))
         self.camera = ti.ui.Camera()
@@ -127,5 +137,6 @@ class CameraRenderer:
             (cx, cy), (hx, hy, hz) = s.plate_centre, s.plate_half_size
             self.plate_vertices.from_numpy(box_triangles((cx - hx, cy - hy, bottom),
                                                          (cx + hx, cy + hy, bottom + 2 * hz)))
-            scene.mesh(self.plate_vertices, color=colours.for_shader(colours.PLATE), two_sided=True)
+            scene.mesh(self.plate_vertices, normals=self.plate_normals, color=colours.for_shader(colours.PLATE),
+                       two_sided=True)
         canvas.scene(scene)

@@ -200,7 +200,8 @@ def render_file(h5path: str | Path, out: str | Path, fps: float = 25.0, size: tu
                 stills=(), arch: str = "cpu", options: FrameOptions | None = None, progress: bool = False) -> dict:
     """Re-render a run file's stored frames to a movie (or PNG folder) and stills, without simulating.
 
-    Returns {"frames": n, "out": path, "stills": [paths]}."""
+    Starts Taichi on `arch` at the file's precision (backend.init: a different backend than the
+    current one resets Taichi). Returns {"frames": n, "out": path, "stills": [paths]}."""
     from .. import backend
     from ..io import read_run
     from ..solver import Simulation

@@ -1,0 +1,269 @@
+"""The seed-matrix tools: sweep (run the matrix), matrix report (tables) and plots.
+
+Two coarse runs (dx = 0.04 m, 2 ms) made with the CLI feed the report and plot tests; the
+report's numbers are checked against values recomputed here straight from the HDF5 probe
+series and the reference CSV, with code independent of taichi_sph.analysis. The sweep is
+run on a two-case matrix whose first case the scene refuses, so it must go on to the next.
+"""
+
+import argparse
+import csv
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import ROOT, SCENES
+from taichi_sph import matrix_report, plots, sweep
+from taichi_sph.cli import UsageError
+
+REFERENCE = matrix_report.reference_dir()
+COARSE = ["resolution.dx=0.04", "time.end=0.002", "output.frame_every=0.0005"]
+# (velocity m/s, aeration fraction, c0 m/s): pure water and the seed's 0.78 % level.
+CASES = [(4.0, 0.0, 350.0), (5.0, 0.0078, 122.0)]
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def cli_run(out: Path, velocity: float, aeration: float, c0: float) -> subprocess.Popen:
+    sets = [f"plate.velocity={velocity:g}", f"fluid.aeration={aeration:g}", f"fluid.c0={c0:g}", *COARSE]
+    args = [a for s in sets for a in ("--set", s)]
+    return subprocess.Popen([sys.executable, "-m", "taichi_sph", "run", str(SCENES / "plate2d.toml"), *args,
+                             "--out", str(out), "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """The two coarse runs, made side by side; named so that the names say nothing true."""
+    folder = tmp_path_factory.mktemp("runs")
+    outs = [folder / f"run{k}.h5" for k in range(len(CASES))]
+    procs = [cli_run(out, *case) for out, case in zip(outs, CASES)]
+    for proc in procs:
+        stdout, stderr = proc.communicate(timeout=600)
+        assert proc.returncode == 0, f"{stdout}\n{stderr}"
+    return outs
+
+
+def reference_peak(aeration_pct: float, velocity: float, probe: str) -> float:
+    with open(REFERENCE / "plate_peak_pressures.csv") as f:
+        rows = csv.DictReader(line for line in f if not line.startswith("#"))
+        for r in rows:
+            if (abs(float(r["aeration_pct"]) - aeration_pct) < 1e-9 and float(r["velocity_ms"]) == velocity
+                    and r["probe"] == probe):
+                return float(r["experiment_bar"])
+    raise KeyError((aeration_pct, velocity, probe))
+
+
+def acoustic_ratio(t, p, rho0, c0, v, half_width) -> float:
+    """Mean of p over [contact, contact + half_width / c0] over rho0 c0 v (1 + 2 v / c0),
+    contact being where p first reaches 5 % of that pressure (linear between samples)."""
+    theory = rho0 * c0 * v * (1 + 2 * v / c0)
+    level = 0.05 * theory
+    j = int(np.flatnonzero(p >= level)[0])
+    t_contact = t[0] if j == 0 else t[j - 1] + (level - p[j - 1]) * (t[j] - t[j - 1]) / (p[j] - p[j - 1])
+    t_relief = t_contact + half_width / c0
+    ts = np.concatenate(([t_contact], t[(t > t_contact) & (t < t_relief)], [t_relief]))
+    ps = np.interp(ts, t, p)
+    mean = np.sum((ps[1:] + ps[:-1]) / 2 * np.diff(ts)) / (t_relief - t_contact)
+    return mean / theory
+
+
+# --------------------------------------------------------------------------- report
+
+
+def test_report_numbers_equal_the_probe_series(runs, tmp_path):
+    report = matrix_report.build_report(runs)
+    assert len(report.cases) == 2
+    for path in runs:
+        with h5py.File(path, "r") as f:
+            sv = f["scene"].attrs
+            v, aeration, c0 = float(sv["plate.velocity"]), float(sv["fluid.aeration"]), float(f.attrs["c0"])
+            rho0, width = float(sv["fluid.rho0"]), float(sv["plate.width"])
+            t, series = f["probes/time"][...], {n: f[f"probes/{n}"][...] for n in ("P1", "P2", "P3")}
+        case = next(c for c in report.cases if c.path == path)
+        assert (case.velocity, case.aeration, case.c0) == (v, aeration, c0)
+        for name, p in series.items():
+            peak = case.peak(name)
+            experiment = reference_peak(aeration * 100, v, name)
+            assert peak.sim_bar == pytest.approx(p.max() / 1e5, rel=1e-12)
+            assert peak.experiment_bar == experiment
+            assert peak.ratio_experiment == pytest.approx(p.max() / 1e5 / experiment, rel=1e-12)
+        assert case.acoustic.ratio == pytest.approx(acoustic_ratio(t, series["P2"], rho0, c0, v, width / 2),
+                                                    rel=1e-9)
+        assert case.n_fluid == 150 * 25 and case.wall_time > 0
+
+    text = matrix_report.write_report(report, tmp_path)
+    assert (tmp_path / "report.md").read_text().strip() == text.strip()
+    water = report.cases[0]
+    assert f"| 4 | P2 | {water.peak('P2').sim_bar:.3f} | 16.98 | {water.peak('P2').ratio_experiment:.2f} |" in text
+    assert "### Aeration 0.78 %, c0 = 122 m/s" in text
+    with open(tmp_path / "peaks.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 6
+    row = next(r for r in rows if r["velocity_ms"] == "5.0" and r["probe"] == "P2")
+    assert float(row["sim_bar"]) == pytest.approx(report.cases[1].peak("P2").sim_bar)
+    assert float(row["experiment_bar"]) == 3.32
+    with open(tmp_path / "acoustic.csv") as f:
+        assert [float(r["ratio"]) for r in csv.DictReader(f)] == pytest.approx([c.acoustic.ratio for c in report.cases])
+
+
+def test_impulses_sit_beside_table_5_for_pure_water_only(runs, tmp_path):
+    report = matrix_report.build_report(runs)
+    water, aerated = report.cases
+    with h5py.File(water.path, "r") as f:
+        t, p2 = f["probes/time"][...], f["probes/P2"][...]
+    i = int(np.argmax(p2))
+    threshold = 0.1 * p2[i]
+    left = np.flatnonzero(p2[:i] <= threshold)
+    # The pulse starts where P2 crosses 10 % of its peak on the way up.
+    k = int(left[-1])
+    t_start = t[k] + (threshold - p2[k]) * (t[k + 1] - t[k]) / (p2[k + 1] - p2[k])
+    impulse = next(x for x in water.impulses if x.probe == "P2")
+    assert impulse.seed_pa_s == pytest.approx(0.5 * p2[i] * (t_end_of(t, p2, i, threshold) - t_start), rel=1e-9)
+    assert (impulse.experiment_pa_s, impulse.seed_sph_pa_s) == (207, 166)
+    assert impulse.ratio_experiment == pytest.approx(impulse.seed_pa_s / 207)
+    assert all(x.experiment_pa_s is None for x in aerated.impulses)
+    text = matrix_report.write_report(report, tmp_path)
+    section = text.split("## Pressure impulse")[1].split("## Acoustic")[0]
+    assert "| 4 | P2" in section and "| 5 |" not in section
+
+
+def t_end_of(t, p, i, threshold) -> float:
+    right = np.flatnonzero(p[i + 1:] <= threshold)
+    if not right.size:
+        return float(t[-1])
+    j = i + 1 + int(right[0])
+    return float(t[j - 1] + (p[j - 1] - threshold) * (t[j] - t[j - 1]) / (p[j - 1] - p[j]))
+
+
+def test_cases_come_from_scene_values_and_missing_references_show_a_dash(runs, tmp_path):
+    misleading = tmp_path / "plate2d_V7_a1.6.h5"
+    shutil.copy(runs[1], misleading)
+    # A reference table without the 0.78 % V = 5 rows.
+    ref = tmp_path / "reference"
+    ref.mkdir()
+    shutil.copy(REFERENCE / "plate_pressure_impulses.csv", ref)
+    lines = (REFERENCE / "plate_peak_pressures.csv").read_text().splitlines()
+    (ref / "plate_peak_pressures.csv").write_text(
+        "\n".join(line for line in lines if not line.startswith("0.78,122,5,")) + "\n")
+    report = matrix_report.build_report([misleading], reference=matrix_report.load_reference(ref))
+    (case,) = report.cases
+    assert (case.velocity, case.aeration, case.c0) == (5.0, 0.0078, 122.0)
+    assert case.peak("P2").experiment_bar is None and case.peak("P2").ratio_experiment is None
+    text = matrix_report.render_markdown(report)
+    assert f"| 5 | P2 | {case.peak('P2').sim_bar:.3f} | - | - | - | - |" in text
+
+
+def test_matrix_report_command(runs, tmp_path, capsys):
+    parser = argparse.ArgumentParser()
+    matrix_report.add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["matrix-report", *map(str, runs), "--out", str(tmp_path / "out")])
+    assert args.plots is True
+    assert matrix_report.cmd_matrix_report(args) == 0
+    printed = capsys.readouterr().out
+    assert "## Acoustic phase at P2" in printed and "plots:" in printed
+    assert {"report.md", "peaks.csv", "impulses.csv", "acoustic.csv", "runs.csv"} <= {
+        p.name for p in (tmp_path / "out").iterdir()}
+    bad = parser.parse_args(["matrix-report", str(runs[0]), "--out", str(tmp_path), "--threshold", "2"])
+    with pytest.raises(UsageError, match="--threshold"):
+        matrix_report.cmd_matrix_report(bad)
+
+
+# --------------------------------------------------------------------------- plots
+
+
+def test_plots_are_non_empty_pngs(runs, tmp_path):
+    notes: list[str] = []
+    paths = plots.write_plots(matrix_report.build_report(runs), tmp_path, notes=notes)
+    names = {p.name for p in paths}
+    assert {"series_run0.png", "series_run1.png", "peaks_vs_aeration_V4.png", "peaks_vs_aeration_V5.png",
+            "plate_pressure_run0.png", "plate_pressure_run1.png"} == names, notes
+    for path in paths:
+        data = path.read_bytes()
+        assert data.startswith(PNG_SIGNATURE) and len(data) > 1000
+
+
+# --------------------------------------------------------------------------- sweep
+
+
+def test_matrix_takes_the_seed_sound_speeds_from_the_table():
+    with open(REFERENCE / "plate_peak_pressures.csv") as f:
+        table = {float(r["aeration_pct"]) / 100: float(r["sound_speed_ms"])
+                 for r in csv.DictReader(line for line in f if not line.startswith("#"))}
+    cases = sweep.matrix_cases()
+    assert len(cases) == 12
+    for case in cases:
+        (c0,) = [c for a, c in table.items() if abs(a - case.aeration) < 1e-9]
+        assert case.c0 == c0
+    assert [c.c0 for c in cases[:4]] == [350, 122, 107, 86]
+    assert cases[1].stem == "plate2d_V4_a0.78"
+    command = sweep.case_command(cases[1], Path("x.h5"), extra_overrides=["resolution.dx=0.02"])
+    assert command[command.index("plate.velocity=4") - 1] == "--set"
+    assert "fluid.aeration=0.0078" in command and "fluid.c0=122" in command
+    assert command.index("fluid.c0=122") < command.index("resolution.dx=0.02")
+    with pytest.raises(ValueError, match="aeration 0.5"):
+        sweep.matrix_cases(aerations=(0.5,))
+
+
+def test_sweep_goes_on_after_a_failure_and_skips_complete_runs(tmp_path):
+    # aeration 0.5 is refused by the scene (fluid.aeration < 0.3), so that case fails at once.
+    speeds = {0.0: 350.0, 0.5: 60.0}
+    extra = ["resolution.dx=0.04", "time.end=0.001"]
+    kwargs = dict(velocities=(4,), aerations=(0.5, 0.0), jobs=1, extra_overrides=extra, sound_speeds=speeds)
+    seen = []
+    first = sweep.run_matrix(tmp_path, on_result=seen.append, **kwargs)
+    assert [r.status for r in first] == ["failed", "complete"] and len(seen) == 2
+    failed, done = first
+    assert failed.returncode == 2 and "fluid.aeration" in failed.message and failed.log.exists()
+    with h5py.File(done.file, "r") as f:
+        assert f.attrs["status"] == "complete" and f["scene"].attrs["plate.velocity"] == 4
+    assert done.file.name == "plate2d_V4_a0.h5" and done.wall_time > 0
+
+    stamp = done.file.stat().st_mtime_ns
+    again = sweep.run_matrix(tmp_path, **kwargs)
+    assert [r.status for r in again] == ["failed", "skipped"]
+    assert done.file.stat().st_mtime_ns == stamp
+
+    # The same file is stale for a sweep asking another resolution.
+    state, why = sweep._existing_state(done.file, [*sweep.Case(4, 0, 350).overrides(), "resolution.dx=0.02"],
+                                       "cpu", 32)
+    assert state == "stale" and "resolution.dx" in why
+
+
+def test_sweep_refuses_overrides_of_its_own_keys_and_bad_lists(tmp_path):
+    from taichi_sph.scene import SceneError
+
+    with pytest.raises(SceneError, match="plate.velocity"):
+        sweep.run_matrix(tmp_path, extra_overrides=["plate.velocity=3"])
+    parser = argparse.ArgumentParser()
+    sweep.add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["sweep", str(tmp_path), "--velocities", "4,fast"])
+    with pytest.raises(UsageError, match="--velocities"):
+        sweep.cmd_sweep(args)
+    args = parser.parse_args(["sweep", str(tmp_path), "--aerations", "0.3"])
+    with pytest.raises(UsageError, match="aeration 0.3"):
+        sweep.cmd_sweep(args)
+
+
+def test_each_case_gets_a_share_of_the_cores(monkeypatch):
+    monkeypatch.delenv(sweep.THREADS_ENV, raising=False)
+    monkeypatch.setattr(sweep.os, "cpu_count", lambda: 8)
+    assert sweep._case_env("cpu", jobs=2)[sweep.THREADS_ENV] == "4"
+    assert sweep._case_env("cpu", jobs=16)[sweep.THREADS_ENV] == "1"
+    assert sweep.THREADS_ENV not in sweep._case_env("cuda", jobs=2)
+
+
+def test_sweep_resumes_an_interrupted_case(runs, tmp_path):
+    out = tmp_path / "plate2d_V4_a0.h5"
+    shutil.copy(runs[0], out)
+    with h5py.File(out, "a") as f:
+        f.attrs["status"] = "interrupted"
+    (result,) = sweep.run_matrix(tmp_path, velocities=(4,), aerations=(0,), jobs=1, extra_overrides=COARSE)
+    assert result.status == "complete" and "resumed" in result.message
+    assert "--resume" in result.log.read_text().splitlines()[0]
+    with h5py.File(out, "r") as f:
+        assert f.attrs["status"] == "complete"
