@@ -322,7 +322,8 @@ def impact_window(t: np.ndarray, p: np.ndarray, rho0: float, c0: float, v: float
                   contact_fraction: float = 0.05) -> np.ndarray:
     """Boolean mask of the impact: from first contact until the floor's echo can return.
 
-    Contact is where p first reaches contact_fraction * acoustic_theory(rho0, c0, v); the
+    Contact is where p first reaches contact_fraction * acoustic_theory(rho0, c0, v) (the mask
+    keeps one sample before it); the
     compression wave then needs 2 depth / c0 to reach the tank floor and come back. Later
     events (echoes, the water leaving the plate at cavitation and hitting it again) belong
     to the tank, not to the impact that the seed's tables report. An empty mask when the
@@ -334,4 +335,7 @@ def impact_window(t: np.ndarray, p: np.ndarray, rho0: float, c0: float, v: float
         start = contact_time(t, p, level)
     except ValueError:
         return np.zeros(len(t), dtype=bool)
-    return (t >= start - 1e-12) & (t <= start + 2.0 * depth / c0)
+    mask = (t >= start) & (t <= start + 2.0 * depth / c0)
+    first = int(np.argmax(mask))
+    mask[max(first - 1, 0)] = True  # one sample before contact, so crossings can be interpolated
+    return mask

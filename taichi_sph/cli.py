@@ -1,4 +1,4 @@
-"""Command line: taichi-sph run | report (and the renderer's, benchmark's commands as they land).
+"""Command line: taichi-sph run | report | bench | render | view | sweep | matrix-report.
 
 Every user error (bad scene, bad value, missing backend, unwritable output) ends with one
 line on stderr naming the problem and exit status 2, never a traceback. A run that blows up
@@ -13,14 +13,12 @@ import sys
 from pathlib import Path
 
 from . import __version__
+from .errors import UsageError
+from .render import commands as render_commands
 
 EXIT_USAGE = 2
 EXIT_BLOWUP = 3
 EXIT_INTERRUPTED = 130
-
-
-class UsageError(Exception):
-    pass
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -41,6 +39,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true", help="overwrite an existing output file")
     run.add_argument("--resume", metavar="FILE.h5", help="continue a run from its last checkpoint")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    render_commands.add_run_options(run)
 
     rep = sub.add_parser("report", help="peak pressures and impulses of a run file")
     rep.add_argument("file", help="HDF5 run file")
@@ -56,6 +55,7 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="machine-readable output")
     backend_args(bench)
 
+    render_commands.add_parsers(sub)
     from . import matrix_report, sweep
     sweep.add_parser(sub)
     matrix_report.add_parser(sub)
@@ -96,9 +96,13 @@ def cmd_run(args) -> int:
         arch, fp = args.arch, _fp(args.fp)
         check_writable(out, args.force)
     backend.init(arch, fp)
+    from .solver import Simulation
+
+    sim = Simulation(scene)
+    hook = render_commands.hook_from_args(args, sim)
     try:
         summary = run(scene, out, force=args.force, resume=bool(args.resume), progress=not args.quiet,
-                      overrides=overrides)
+                      overrides=overrides, sim=sim, on_step=hook)
     except BlowUp as exc:
         print(f"taichi-sph: {exc}", file=sys.stderr)
         print(f"taichi-sph: {out} holds everything up to step {exc.step} and records the reason", file=sys.stderr)
@@ -106,6 +110,9 @@ def cmd_run(args) -> int:
     except Interrupted as exc:
         print(f"taichi-sph: interrupted ({exc})", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        if hook is not None:
+            hook.close()  # finishes the movie, also after a blow-up or an interruption
     print("\n".join(summary.lines()))
     return 0
 
@@ -154,18 +161,19 @@ def cmd_matrix_report(args) -> int:
 
 
 COMMANDS = {"run": cmd_run, "report": cmd_report, "bench": cmd_bench,
-            "sweep": cmd_sweep, "matrix-report": cmd_matrix_report}
+            "sweep": cmd_sweep, "matrix-report": cmd_matrix_report, **render_commands.COMMANDS}
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from .backend import BackendError
     from .io import OutputError
+    from .render.errors import RenderError
     from .scene import SceneError
 
     try:
         code = COMMANDS[args.command](args)
-    except (SceneError, BackendError, OutputError, UsageError) as exc:
+    except (SceneError, BackendError, OutputError, UsageError, RenderError) as exc:
         print(f"taichi-sph: error: {exc}", file=sys.stderr)
         code = EXIT_USAGE
     if code:

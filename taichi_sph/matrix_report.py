@@ -611,7 +611,7 @@ def add_parser(subparsers) -> None:
 
 def cmd_matrix_report(args) -> int:
     """Build the report, write it to --out, print the Markdown (and the plot notes)."""
-    from .cli import UsageError
+    from .errors import UsageError
 
     if not 0 <= args.threshold < 1:
         raise UsageError(f"--threshold {args.threshold}: expected a fraction in [0, 1)")

@@ -318,7 +318,7 @@ def run_matrix(out_dir: str | Path, velocities: Iterable[float] = SEED_VELOCITIE
 
 
 def _number_list(option: str, text: str) -> list[float]:
-    from .cli import UsageError
+    from .errors import UsageError
 
     try:
         values = [float(x) for x in text.split(",") if x.strip()]
@@ -355,7 +355,7 @@ def _result_line(result: CaseResult) -> str:
 
 def cmd_sweep(args) -> int:
     """Run the matrix, print a line per case as it ends and a summary; exit 1 if any failed."""
-    from .cli import UsageError
+    from .errors import UsageError
 
     if args.fp not in ("32", "64"):
         raise UsageError(f"--fp {args.fp}: expected 32 or 64")

@@ -189,3 +189,15 @@ def test_parameter_validation():
         analysis.acoustic_theory(RHO0, 0.0, V)
     with pytest.raises(ValueError, match="half_width"):
         analysis.acoustic_check(t, p, RHO0, C0, V, -1.0)
+
+
+def test_impact_window_spans_contact_to_the_floor_echo():
+    # contact at 1 ms, a floor echo would return 2 * depth / c0 = 2 * 1 / 100 = 20 ms later
+    t = np.linspace(0.0, 0.05, 5001)
+    theory = analysis.acoustic_theory(1000.0, 100.0, 2.0)
+    p = np.where(t >= 0.001, theory, 0.0) + np.where(t > 0.03, 5 * theory, 0.0)
+    mask = analysis.impact_window(t, p, 1000.0, 100.0, 2.0, depth=1.0)
+    inside = t[mask]
+    assert inside[0] == pytest.approx(0.001 - 1e-5) and inside[-1] == pytest.approx(0.021, abs=1e-5)
+    assert p[mask].max() == pytest.approx(theory)  # the late 6x event is outside
+    assert not analysis.impact_window(t, np.zeros_like(t), 1000.0, 100.0, 2.0, depth=1.0).any()

@@ -13,7 +13,8 @@ from .errors import RenderError
 
 def main(argv: list[str] | None = None) -> int:
     from ..backend import BackendError
-    from ..cli import EXIT_USAGE, UsageError
+    from ..cli import EXIT_USAGE
+    from ..errors import UsageError
     from ..io import OutputError
     from ..scene import SceneError
 

@@ -21,6 +21,6 @@ def usage_error(message: str) -> Exception:
 
     Imported here, at raise time, because cli.py imports this package: a module-level
     import would be a cycle."""
-    from ..cli import UsageError
+    from ..errors import UsageError
 
     return UsageError(message)
