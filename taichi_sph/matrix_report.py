@@ -459,7 +459,8 @@ def _peak_group_heading(aeration: float, c0: float, seed_c0: float | None) -> st
 
 def _peaks_section(report: Report) -> list[str]:
     lines = ["## Peak gauge pressure (seed Tables 1-4)", "",
-             "Global maximum of each probe series; experiment: FROTH (Ma et al. 2016).", ""]
+             "Largest pressure of the impact: from contact until the tank floor's echo can return "
+             "(2 depth / c0; analysis.impact_window); experiment: FROTH (Ma et al. 2016).", ""]
     for aeration, c0, cases in report.groups():
         rows = [(_case_cell(c, report), p.probe, _fmt(p.sim_bar, ".3f"), _fmt(p.experiment_bar, "g"),
                  _fmt(p.ratio_experiment, ".2f"), _fmt(p.seed_sph_bar, "g"), _fmt(p.ratio_seed, ".2f"))

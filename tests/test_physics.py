@@ -73,7 +73,10 @@ def test_piston_pressure_and_front_speed(cpu, velocity, c0, end):
 
 def plate_p2_peak(arch, dx=0.04, end=0.002):
     use_backend(arch)
-    s = scene.load(SCENES / "plate2d.toml", [f"resolution.dx={dx}", f"time.end={end}"])
+    # C = 0.2, the seed's value: the shipped scene's 0.1 guards the long aerated runs; over
+    # this 2 ms the seed's step is stable, and at dx = 0.04 the acoustic window is only
+    # ~12 steps long at C = 0.2, so the first-order Euler error already shows at 0.1 (0.88)
+    s = scene.load(SCENES / "plate2d.toml", [f"resolution.dx={dx}", f"time.end={end}", "time.cfl=0.2"])
     sim = Simulation(s)
     t, p = run_probes(sim, s.time.end)
     return s, t, p

@@ -53,7 +53,7 @@ def test_plate2d_derived():
     assert s.particle_mass == pytest.approx(1000.0 * 0.01 ** 2)
     assert s.particle_mass == pytest.approx(0.1)
     assert s.c0 == 350.0
-    assert s.acoustic_dt == pytest.approx(0.2 * 0.013 / 350.0)
+    assert s.acoustic_dt == pytest.approx(s.time.cfl * 0.013 / 350.0) and s.time.cfl == 0.1
     assert s.plate is not None
     assert s.plate.width == 0.25 and s.plate.thickness == 0.012
     assert s.plate_centre == (3.0,)
