@@ -56,9 +56,10 @@ def _parser() -> argparse.ArgumentParser:
     backend_args(bench)
 
     render_commands.add_parsers(sub)
-    from . import matrix_report, sweep
+    from . import matrix_report, study, sweep
     sweep.add_parser(sub)
     matrix_report.add_parser(sub)
+    study.add_parser(sub)
     return p
 
 
@@ -91,9 +92,11 @@ def cmd_run(args) -> int:
     else:
         if not args.scene:
             raise UsageError("run: give a scene file (e.g. scenes/plate2d.toml) or --resume FILE.h5")
+        arch, fp = args.arch, _fp(args.fp)
+        if arch not in backend.ARCHES:  # before the scene and the output: the first error the user made
+            raise UsageError(f"--arch {arch}: unknown backend; expected one of {', '.join(backend.ARCHES)}")
         scene = scene_mod.load(args.scene, overrides)
         out = Path(args.out) if args.out else Path("renders") / f"{scene.info.name}.h5"
-        arch, fp = args.arch, _fp(args.fp)
         check_writable(out, args.force)
     backend.init(arch, fp)
     from .solver import Simulation
@@ -155,13 +158,19 @@ def cmd_sweep(args) -> int:
     return sweep_command(args)
 
 
+def cmd_study(args) -> int:
+    from .study import cmd_study as study_command
+    return study_command(args)
+
+
 def cmd_matrix_report(args) -> int:
     from .matrix_report import cmd_matrix_report as report_command
     return report_command(args)
 
 
 COMMANDS = {"run": cmd_run, "report": cmd_report, "bench": cmd_bench,
-            "sweep": cmd_sweep, "matrix-report": cmd_matrix_report, **render_commands.COMMANDS}
+            "sweep": cmd_sweep, "matrix-report": cmd_matrix_report, "study": cmd_study,
+            **render_commands.COMMANDS}
 
 
 def main(argv: list[str] | None = None) -> int:

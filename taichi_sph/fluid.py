@@ -134,30 +134,31 @@ class FluidModel:
                 drho = 0.0
                 acc = ti.Vector.zero(self.p.real, self.dim)
                 base = self.grid.cell_coord(xi)
-                for row in range(self.grid.n_rows):
-                    span = self.grid.row_range(base, row)
-                    for j in range(span[0], span[1]):
-                        x_ij = xi - self.p.position_s[j]
-                        r2 = x_ij.dot(x_ij)
-                        if r2 < self.support2 and j != k:
-                            seen = True
-                            if ti.static(self.has_plate):
-                                seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j],
-                                                             lo, hi)
-                            if seen:
-                                f = wendland_f(ti.sqrt(r2) / self.h, self.a_d, self.h)  # grad W = f x_ij
-                                u_ij = ui - self.p.velocity_s[j]
-                                inv_rho_j = self.p.inv_density_s[j]
-                                drho += f * u_ij.dot(x_ij)
-                                acc -= ((p_i + self.p.pressure_s[j]) * inv_rho_i * inv_rho_j * f) * x_ij
-                                if ti.static(self.viscous):  # mu_i + mu_j = nu (rho_i + rho_j)
-                                    acc += (self.nu * (inv_rho_i + inv_rho_j) * f * r2 / (r2 + self.eta2)) * u_ij
-                                if ti.static(self.alpha > 0):
-                                    approach = u_ij.dot(x_ij)
-                                    if approach < 0.0:
-                                        mu = self.h * approach / (r2 + self.eta2)
-                                        rho_bar = 0.5 * (self.p.density_s[k] + self.p.density_s[j])
-                                        acc += (self.alpha * self.c0 * mu / rho_bar * f) * x_ij
+                for group in range(self.grid.row_groups):
+                    for r in ti.static(range(self.grid.rows_unrolled)):
+                        span = self.grid.row_range(base, group * self.grid.rows_unrolled + r)
+                        for j in range(span[0], span[1]):
+                            x_ij = xi - self.p.position_s[j]
+                            r2 = x_ij.dot(x_ij)
+                            if r2 < self.support2 and j != k:
+                                seen = True
+                                if ti.static(self.has_plate):
+                                    seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j],
+                                                                 lo, hi)
+                                if seen:
+                                    f = wendland_f(ti.sqrt(r2) / self.h, self.a_d, self.h)  # grad W = f x_ij
+                                    u_ij = ui - self.p.velocity_s[j]
+                                    inv_rho_j = self.p.inv_density_s[j]
+                                    drho += f * u_ij.dot(x_ij)
+                                    acc -= ((p_i + self.p.pressure_s[j]) * inv_rho_i * inv_rho_j * f) * x_ij
+                                    if ti.static(self.viscous):  # mu_i + mu_j = nu (rho_i + rho_j)
+                                        acc += (self.nu * (inv_rho_i + inv_rho_j) * f * r2 / (r2 + self.eta2)) * u_ij
+                                    if ti.static(self.alpha > 0):
+                                        approach = u_ij.dot(x_ij)
+                                        if approach < 0.0:
+                                            mu = self.h * approach / (r2 + self.eta2)
+                                            rho_bar = 0.5 * (self.p.density_s[k] + self.p.density_s[j])
+                                            acc += (self.alpha * self.c0 * mu / rho_bar * f) * x_ij
                 acc = acc * self.mass + g
                 i = self.grid.sorted_id[k]
                 self.p.density_rate[i] = drho * self.mass
@@ -179,20 +180,21 @@ class FluidModel:
                 kernel_sum = w0
                 volume_sum = w0 * self.p.inv_density_s[k]
                 base = self.grid.cell_coord(xi)
-                for row in range(self.grid.n_rows):
-                    span = self.grid.row_range(base, row)
-                    for j in range(span[0], span[1]):
-                        x_ij = xi - self.p.position_s[j]
-                        r2 = x_ij.dot(x_ij)
-                        if r2 < self.support2 and j != k:
-                            seen = True
-                            if ti.static(self.has_plate):
-                                seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j],
-                                                             lo, hi)
-                            if seen:
-                                w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
-                                kernel_sum += w
-                                volume_sum += w * self.p.inv_density_s[j]
+                for group in range(self.grid.row_groups):
+                    for r in ti.static(range(self.grid.rows_unrolled)):
+                        span = self.grid.row_range(base, group * self.grid.rows_unrolled + r)
+                        for j in range(span[0], span[1]):
+                            x_ij = xi - self.p.position_s[j]
+                            r2 = x_ij.dot(x_ij)
+                            if r2 < self.support2 and j != k:
+                                seen = True
+                                if ti.static(self.has_plate):
+                                    seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j],
+                                                                 lo, hi)
+                                if seen:
+                                    w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
+                                    kernel_sum += w
+                                    volume_sum += w * self.p.inv_density_s[j]
                 rho = kernel_sum / volume_sum
                 if ti.static(self.pressure_floor):
                     rho = ti.max(rho, self.min_density)
@@ -211,17 +213,18 @@ class FluidModel:
                     near = self.bnd.near_plate(xi, lo, hi)
                 count = 0
                 base = self.grid.cell_coord(xi)
-                for row in range(self.grid.n_rows):
-                    span = self.grid.row_range(base, row)
-                    for j in range(span[0], span[1]):
-                        x_ij = xi - self.p.position_s[j]
-                        if x_ij.dot(x_ij) < self.support2 and j != k:
-                            seen = True
-                            if ti.static(self.has_plate):
-                                seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j],
-                                                             lo, hi)
-                            if seen:
-                                count += 1
+                for group in range(self.grid.row_groups):
+                    for r in ti.static(range(self.grid.rows_unrolled)):
+                        span = self.grid.row_range(base, group * self.grid.rows_unrolled + r)
+                        for j in range(span[0], span[1]):
+                            x_ij = xi - self.p.position_s[j]
+                            if x_ij.dot(x_ij) < self.support2 and j != k:
+                                seen = True
+                                if ti.static(self.has_plate):
+                                    seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j],
+                                                                 lo, hi)
+                                if seen:
+                                    count += 1
                 total += count
         return total
 
@@ -235,20 +238,21 @@ class FluidModel:
         weighted = 0.0
         volume_sum = 0.0
         base = self.grid.cell_coord(x)
-        for row in range(self.grid.n_rows):
-            span = self.grid.row_range(base, row)
-            for j in range(span[0], span[1]):
-                x_j = self.p.position_s[j]
-                d = x - x_j
-                r2 = d.dot(d)
-                if r2 < self.support2:
-                    seen = True
-                    if ti.static(self.has_plate):
-                        seen = self.bnd.visible(x, x_j, self.p.tag_s[j], lo, hi)
-                    if seen:
-                        vw = self.mass * self.p.inv_density_s[j] * wendland_w(ti.sqrt(r2) / self.h, self.a_d)
-                        weighted += self.p.pressure_s[j] * vw
-                        volume_sum += vw
+        for group in range(self.grid.row_groups):
+            for r in ti.static(range(self.grid.rows_unrolled)):
+                span = self.grid.row_range(base, group * self.grid.rows_unrolled + r)
+                for j in range(span[0], span[1]):
+                    x_j = self.p.position_s[j]
+                    d = x - x_j
+                    r2 = d.dot(d)
+                    if r2 < self.support2:
+                        seen = True
+                        if ti.static(self.has_plate):
+                            seen = self.bnd.visible(x, x_j, self.p.tag_s[j], lo, hi)
+                        if seen:
+                            vw = self.mass * self.p.inv_density_s[j] * wendland_w(ti.sqrt(r2) / self.h, self.a_d)
+                            weighted += self.p.pressure_s[j] * vw
+                            volume_sum += vw
         value = 0.0
         if volume_sum >= self.min_volume_fraction:
             value = weighted / volume_sum

@@ -57,6 +57,11 @@ class NeighbourGrid:
         self.reach = reach  # cells searched on each side: cells are support / reach wide
         self.span = 2 * reach + 1
         self.n_rows = self.span ** (self.dim - 1)
+        # Pair loops visit rows as `row_groups` run-time iterations of `rows_unrolled` static
+        # ones: all 5 rows unrolled in 2D (a third faster), none in 3D, where unrolling 25 rows
+        # of the pair loop's body makes LLVM take minutes and gigabytes to compile.
+        self.rows_unrolled = self.span if self.dim == 2 else 1
+        self.row_groups = self.n_rows // self.rows_unrolled
         cell_size = support / reach
         self.cell_size = float(cell_size)
         self.lower = tuple(float(v) for v in lower)
@@ -126,8 +131,7 @@ class NeighbourGrid:
         """Slot range [start, end) of one row of cells around cell `base`: the cells
         base + (-reach..reach, offsets of `row` on the other axes). Empty outside the grid.
 
-        Callers loop `for row in range(grid.n_rows)`: a run-time loop, because unrolling 25
-        rows (3D) of the pair loop's body makes LLVM take minutes and gigabytes to compile.
+        Callers loop over row = group * rows_unrolled + r, group at run time, r static.
         (A single function returning all rows as a local matrix miscompiles on vulkan.)"""
         c = base
         inside = True

@@ -360,8 +360,11 @@ def test_3d_views_from_above_and_from_the_side():
     for image in (above, side):
         assert_not_blank(image)
     assert np.abs(above.astype(int) - side.astype(int)).mean() > 10, "the two views are different pictures"
-    red, green, blue = (int(v) for v in above[cy, cx])
-    assert red > 150 and green < 80 and blue < 80, "from above, the plate covers the tank's centre"
+    # the plate, seen from above, covers the tank's centre: most pixels of a small window there
+    # are plate red (a window, not one pixel: lavapipe's depth test lets a dot through at times)
+    window = above[cy - 4:cy + 5, cx - 4:cx + 5].astype(int)
+    plate_red = (window[..., 0] > 150) & (window[..., 1] < 80) & (window[..., 2] < 80)
+    assert plate_red.mean() > 0.5, "from above, the plate covers the tank's centre"
 
 
 def test_3d_pressure_slice_through_the_plate_centre():
