@@ -128,3 +128,29 @@ def test_resume_of_a_complete_run_is_refused(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "taichi_sph", "run", "--resume", str(out)], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "already complete" in proc.stderr
+
+
+def plate_p2(fp, extra=()):
+    from conftest import use_backend
+    from test_physics import run_probes
+    use_backend("cpu", fp)
+    s = scene.load(SCENES / "plate2d.toml", ["resolution.dx=0.04", "time.end=0.002", *extra])
+    sim = Simulation(s)
+    t, p = run_probes(sim, s.time.end)
+    return sim, t, p
+
+
+def test_f32_and_f64_agree_on_the_p2_peak():
+    _, _, p32 = plate_p2(32)
+    _, _, p64 = plate_p2(64)
+    assert p32[:, 1].max() == pytest.approx(p64[:, 1].max(), rel=0.02)
+
+
+def test_tank_stays_still_while_the_plate_falls_towards_it():
+    # The seed starts the plate above the water. Mirror ghosts make the water feel a face from
+    # 2h away (0.104 m at dx = 0.04), so start 0.2 m up: until the plate is within 2h, at
+    # (0.2 - 0.104) / 4 = 24 ms, the tank must stay still.
+    sim, t, p = plate_p2(32, ["plate.gap=0.2", "tank.height=1.5", "time.end=0.02"])
+    assert np.all(p == 0.0)  # no water at the probes: gauge 0 before contact
+    speed = np.linalg.norm(sim.frame()["velocity"], axis=1)
+    assert speed.max() < 0.01  # m/s
