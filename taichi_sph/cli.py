@@ -71,7 +71,7 @@ def _fp(text: str) -> int:
 
 def cmd_run(args) -> int:
     from . import backend, scene as scene_mod
-    from .io import OutputError, check_writable, read_run
+    from .io import check_writable, read_run
     from .runner import Interrupted, run
     from .solver import BlowUp
 

@@ -292,13 +292,11 @@ class Simulation:
 
     def _run_phases(self, bottom, speed, accel, row, shepard, timer) -> None:
         """One step as separate kernels, each timed with a device sync: timer(name, seconds)."""
-        import time as clock
-
         def timed(name, kernel, *args):
-            start = clock.perf_counter()
+            start = time.perf_counter()
             kernel(*args)
             ti.sync()
-            timer(name, clock.perf_counter() - start)
+            timer(name, time.perf_counter() - start)
 
         timed("ghosts", self._phase_ghosts, bottom, speed)
         timed("grid", self._phase_grid, accel)

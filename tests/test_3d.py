@@ -1,7 +1,6 @@
 """The 3D path: the seed's plate at coarse resolution (the same dimension-generic code as 2D)."""
 
 import numpy as np
-import pytest
 
 from taichi_sph import analysis, scene
 from taichi_sph.solver import Simulation

@@ -1,6 +1,5 @@
 """Failing loudly and losing nothing: blow-ups, kills, interrupts and resumes."""
 
-import os
 import signal
 import subprocess
 import sys
