@@ -139,19 +139,27 @@ class Boundaries:
         return x, u, too_far
 
     @ti.func
-    def keep_out_of_plate(self, x, u, lo, hi, plate_speed):
-        """Reflect a particle a hair inside the plate out through its nearest face, with the
-        face's velocity; returns (x, u, entered_too_far)."""
+    def keep_out_of_plate(self, x_old, x, u, lo, hi, plate_speed, dt):
+        """Reflect a particle a hair inside the plate back out through the face it came in by,
+        with the face's velocity; returns (x, u, entered_too_far).
+
+        The face is the one the particle was outside of before the step (the plate then stood
+        plate_speed dt higher), not the nearest one: in a plate thinner than the kernel support
+        a particle past the mid-plane is nearer the far face, and pushing it out there would
+        let water through the plate. A particle already inside before the step is a failure."""
         too_far = False
         if self.inside_plate(x, lo, hi):
             nearest = self.reflect_depth * 2.0 + 1.0
             face = -1
             for f in ti.static(range(2 * self.dim)):
-                depth = x[f // 2] - lo[f // 2] if ti.static(f % 2 == 0) else hi[f // 2] - x[f // 2]
-                if depth < nearest:
+                a = ti.static(f // 2)
+                rise = plate_speed * dt if ti.static(a == self.dim - 1) else 0.0
+                depth = x[a] - lo[a] if ti.static(f % 2 == 0) else hi[a] - x[a]
+                came_in = x_old[a] <= lo[a] + rise if ti.static(f % 2 == 0) else x_old[a] >= hi[a] + rise
+                if came_in and depth < nearest:
                     nearest = depth
                     face = f
-            if nearest > self.reflect_depth:
+            if face < 0 or nearest > self.reflect_depth:
                 too_far = True
             for f in ti.static(range(2 * self.dim)):
                 if face == f:

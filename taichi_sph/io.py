@@ -137,6 +137,7 @@ class Recorder:
             g.create_dataset(k, data=v)
         g.attrs["time"] = self.sim.time
         g.attrs["step"] = self.sim.step_count
+        g.attrs["retired"] = self.sim.counts()["retired"]  # splash that has left the domain so far
         if self.scene.plate is not None:
             g.attrs["plate_bottom"] = self.scene.plate_bottom(self.sim.time)
         self.frame_count += 1

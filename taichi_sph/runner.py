@@ -172,7 +172,8 @@ def run(scene, out: str | Path, *, force: bool = False, resume: bool = False, pr
                       compile_time=compile_time,
                       particle_steps_per_s=counts["fluid"] * max(steps - 1, 0) / max(wall, 1e-9),
                       peaks=peaks, status=status)
-    recorder.close(status, steps=sim.step_count, wall_time=wall, particle_steps_per_s=summary.particle_steps_per_s)
+    recorder.close(status, steps=sim.step_count, wall_time=wall, particle_steps_per_s=summary.particle_steps_per_s,
+                   retired=counts["retired"])
     return summary
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import math
 import sys
 from dataclasses import dataclass, field
@@ -97,7 +98,8 @@ class Plate:
     thickness: float = key(doc="plate thickness along the vertical (m)", gt=0)
     depth: float | None = key(None, doc="plate extent along y (m), 3D scenes only", gt=0)
     centre: tuple[float, ...] | None = key(None, doc="horizontal position of the plate centre (m); default: tank centre")
-    gap: float = key(0.0, doc="initial clearance between the plate's bottom face and the still surface (m)", ge=0)
+    gap: float = key(0.0, doc="initial clearance between the plate's bottom face and the still surface (m); "
+                              "negative: the plate starts submerged, its bottom face this far below the surface")
     velocity: float = key(4.0, doc="downward impact speed (m/s), constant", ge=0)
     velocity_table: str = key("", doc="CSV of time_s,velocity_ms (downward); overrides velocity when set")
 
@@ -218,9 +220,9 @@ class Scene:
         sizes = self.tank_extent + (self.tank.water_depth,)
         return tuple(s / n for s, n in zip(sizes, self.lattice_counts))
 
-    @property
+    @functools.cached_property
     def n_fluid(self) -> int:
-        return int(np.prod(self.lattice_counts))
+        return len(self.fluid_lattice())
 
     @property
     def particle_mass(self) -> float:
@@ -282,10 +284,17 @@ class Scene:
         return out
 
     def fluid_lattice(self) -> np.ndarray:
-        """Initial fluid positions, (n_fluid, dim): a block of cells centred on the lattice, x fastest."""
+        """Initial fluid positions, (n_fluid, dim): a block of cells centred on the lattice, x fastest.
+
+        A submerged plate (negative gap) displaces the lattice sites within dx/2 of its box, so
+        that no particle starts inside it or closer to a face than the lattice spacing allows."""
         axes = [(np.arange(n) + 0.5) * s for n, s in zip(self.lattice_counts, self.lattice_spacing)]
         grids = np.meshgrid(*axes, indexing="ij")
         pos = np.stack([g.ravel(order="F") for g in grids], axis=1)
+        if self.plate is not None and self.plate.gap < 0:
+            centre = np.array(self.plate_centre + (self.plate_bottom0 + self.plate.thickness / 2,))
+            reach = np.array(self.plate_half_size) + self.resolution.dx / 2
+            pos = pos[~np.all(np.abs(pos - centre) < reach, axis=1)]
         return pos
 
     @property
@@ -526,6 +535,10 @@ def _check_geometry(s: Scene) -> None:
                 raise SceneError(f"plate.centre = {list(s.plate_centre)!r}: the plate spans {name} = "
                                  f"[{c - hs:g}, {c + hs:g}] m, outside the tank [0, {extent:g}] m")
         top = s.plate_bottom0 + p.thickness
+        if s.plate_bottom0 < 2 * s.h:
+            raise SceneError(f"plate.gap = {p.gap!r}: the plate's bottom face would start {s.plate_bottom0:g} m "
+                             f"above the floor; expected at least one kernel support (2 h = {2 * s.h:g} m), "
+                             f"so gap >= {2 * s.h - s.tank.water_depth:g}")
         if top + 2 * s.h > s.tank.height:
             raise SceneError(f"plate.gap = {p.gap!r}: the plate top ({top:g} m) plus the kernel support "
                              f"({2 * s.h:g} m) must stay below tank.height = {s.tank.height!r}")

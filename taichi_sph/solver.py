@@ -219,7 +219,7 @@ class Simulation:
                     if through:
                         self.flag(THROUGH_WALL, i)
                     if ti.static(self.has_plate):
-                        x, u1, entered = self.boundaries.keep_out_of_plate(x, u1, lo, hi, plate_speed)
+                        x, u1, entered = self.boundaries.keep_out_of_plate(p.position[i], x, u1, lo, hi, plate_speed, dt)
                         if entered:
                             self.flag(INSIDE_PLATE, i)
                     if x[self.dim - 1] > self.domain_top:  # splash out of the domain: retire it
