@@ -1,4 +1,4 @@
-"""Command line: taichi-sph run | report | bench | render | view | sweep | matrix-report.
+"""Command line: taichi-sph run | report | bench | render | view | sweep | matrix-report | study | hard-cases.
 
 Every user error (bad scene, bad value, missing backend, unwritable output) ends with one
 line on stderr naming the problem and exit status 2, never a traceback. A run that blows up
@@ -46,6 +46,8 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--json", action="store_true", help="machine-readable output")
     rep.add_argument("--threshold", type=float, default=0.1,
                      help="pulse bounds at this fraction of the peak (default 0.1)")
+    rep.add_argument("--plate-map", dest="plate_map", metavar="PNG",
+                     help="draw the plate's pressure map at its peak (runs with output.plate_map)")
     bench = sub.add_parser("bench", help="speed of the step on this machine, split by phase")
     bench.add_argument("--case", default="plate2d", help="a scene name in scenes/ or a .toml path (default plate2d)")
     bench.add_argument("--dx", type=float, help="particle spacing (default: the scene's)")
@@ -56,8 +58,9 @@ def _parser() -> argparse.ArgumentParser:
     backend_args(bench)
 
     render_commands.add_parsers(sub)
-    from . import matrix_report, study, sweep
+    from . import hard_cases, matrix_report, study, sweep
     sweep.add_parser(sub)
+    hard_cases.add_parser(sub)
     matrix_report.add_parser(sub)
     study.add_parser(sub)
     return p
@@ -126,8 +129,20 @@ def cmd_report(args) -> int:
 
     run_file = read_run(args.file)
     rows = probe_report(run_file, threshold_fraction=args.threshold)
+    plate_map = run_file.plate_map()
+    if args.plate_map and (plate_map is None or len(plate_map.time) == 0):
+        raise UsageError(f"--plate-map: {args.file} holds no plate map; run the scene with "
+                         "--set output.plate_map=[25,25] (3D) or [25] (2D)")
+    if args.plate_map:
+        from .plate_map import plot_plate_map
+        plot_plate_map(plate_map, args.plate_map, title=f"{args.file}: bottom-face pressure")
     if args.json:
-        print(to_json(dict(file=str(args.file), status=run_file.attrs.get("status"), probes=rows)))
+        extra = {}
+        if plate_map is not None and len(plate_map.time):
+            k = plate_map.at_peak()
+            extra = dict(plate_map=dict(maps=len(plate_map.time), peak_time=float(plate_map.time[k]),
+                                        peak_pa=float(plate_map.pressure[k].max())))
+        print(to_json(dict(file=str(args.file), status=run_file.attrs.get("status"), probes=rows, **extra)))
         return 0
     print(f"{args.file}: {run_file.attrs.get('status')}, {len(run_file.time)} probe samples")
     print(f"{'probe':>10} {'peak (bar)':>11} {'t_peak (s)':>11} {'seed impulse (Pa s)':>20} "
@@ -137,6 +152,10 @@ def cmd_report(args) -> int:
         print(f"{r['probe']:>10} {r['peak_pa'] / 1e5:11.4f} {r['peak_time']:11.6f} "
               f"{r['impulse_seed_pa_s']:20.3f} {r['impulse_integral_pa_s']:16.3f} "
               f"{impact:18.4f} {r.get('impact_peak_time', float('nan')):13.6f}")
+    if plate_map is not None and len(plate_map.time):
+        print(plate_map.summary())
+    if args.plate_map:
+        print(f"wrote {args.plate_map}")
     return 0
 
 
@@ -163,6 +182,11 @@ def cmd_study(args) -> int:
     return study_command(args)
 
 
+def cmd_hard_cases(args) -> int:
+    from .hard_cases import cmd_hard_cases as hard_cases_command
+    return hard_cases_command(args)
+
+
 def cmd_matrix_report(args) -> int:
     from .matrix_report import cmd_matrix_report as report_command
     return report_command(args)
@@ -170,6 +194,7 @@ def cmd_matrix_report(args) -> int:
 
 COMMANDS = {"run": cmd_run, "report": cmd_report, "bench": cmd_bench,
             "sweep": cmd_sweep, "matrix-report": cmd_matrix_report, "study": cmd_study,
+            "hard-cases": cmd_hard_cases,
             **render_commands.COMMANDS}
 
 

@@ -17,6 +17,7 @@ file with all it had written. The XDMF file beside it is rewritten after each fr
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -107,6 +108,17 @@ class Recorder:
             d.attrs["on_plate"] = probe.on_plate
             d.attrs["position"] = np.asarray(probe.position, dtype=float)
             d.attrs["initial_location"] = pos
+        if s.output.plate_map:
+            m = f.create_group("plate_map")
+            m.attrs["every"] = s.output.plate_map_every
+            m.attrs["units"] = "Pa (gauge)"
+            for axis, offsets in zip("xy", s.plate_map_offsets()):
+                m.attrs[f"offsets_{axis}"] = offsets  # from the plate centre (m)
+            m.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,))
+            m.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8", chunks=(1024,))
+            shape = tuple(s.output.plate_map)
+            m.create_dataset("pressure", shape=(0, *shape), maxshape=(None, *shape), dtype="f4",
+                             chunks=(max(1, 65536 // math.prod(shape)), *shape))
         f.create_group("frames")
 
     def _truncate_probes(self, time: float) -> None:
@@ -115,6 +127,11 @@ class Recorder:
         keep = int(np.searchsorted(p["time"][...], time, side="left"))
         for name in p:
             p[name].resize((keep,))
+        if "plate_map" in self.file:
+            m = self.file["plate_map"]
+            keep = int(np.searchsorted(m["time"][...], time, side="left"))
+            for name in m:
+                m[name].resize((keep, *m[name].shape[1:]))
 
     # -- data -------------------------------------------------------------------------------
     def append_probes(self, times: np.ndarray, values: np.ndarray) -> None:
@@ -128,6 +145,17 @@ class Recorder:
         for k, name in enumerate(self.sim.probes.names):
             p[name].resize((n1,))
             p[name][n0:n1] = values[:, k]
+        self.file.flush()
+
+    def append_plate_maps(self, times: np.ndarray, steps: np.ndarray, maps: np.ndarray) -> None:
+        if len(times) == 0:
+            return
+        m = self.file["plate_map"]
+        n0 = m["time"].shape[0]
+        n1 = n0 + len(times)
+        for name, data in (("time", times), ("step", steps), ("pressure", maps)):
+            m[name].resize((n1, *m[name].shape[1:]))
+            m[name][n0:n1] = data
         self.file.flush()
 
     def write_frame(self) -> None:
@@ -224,6 +252,17 @@ class RunFile:
             out = {k: g[k][...] for k in g}
             out.update({k: g.attrs[k] for k in g.attrs})
             return out
+
+    def plate_map(self):
+        """The plate's bottom-face pressure maps, or None when the run recorded none."""
+        from .plate_map import PlateMap
+        with h5py.File(self.path, "r") as f:
+            if "plate_map" not in f:
+                return None
+            m = f["plate_map"]
+            offsets = [m.attrs[k][...] for k in ("offsets_x", "offsets_y") if k in m.attrs]
+            return PlateMap(time=m["time"][...], step=m["step"][...], pressure=m["pressure"][...].astype(float),
+                            offsets=offsets)
 
     def frame_times(self) -> np.ndarray:
         with h5py.File(self.path, "r") as f:

@@ -120,6 +120,8 @@ def run(scene, out: str | Path, *, force: bool = False, resume: bool = False, pr
     def flush_probes():
         times, values = sim.take_probe_rows()
         recorder.append_probes(times, values)
+        if sim.probes.map_points:
+            recorder.append_plate_maps(*sim.take_plate_maps())
         for k, name in enumerate(sim.probes.names):
             if len(times):
                 i = int(np.argmax(values[:, k]))

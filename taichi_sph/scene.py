@@ -127,6 +127,9 @@ class Limits:
 class Output:
     frame_every: float = key(0.0, doc="simulated seconds between particle frames (0: first and last only)", ge=0)
     probe_chunk: int = key(256, doc="probe rows kept on the device between writes", ge=1)
+    plate_map: tuple[int, ...] = key((), doc="pressure map of the plate's bottom face: probes along each "
+                                             "horizontal axis, e.g. [25, 25] (empty: no map)")
+    plate_map_every: int = key(10, doc="steps between stored pressure maps", ge=1)
 
 
 @dataclass(frozen=True)
@@ -262,6 +265,12 @@ class Scene:
                   else self.plate.velocity * t)
         return self.plate_bottom0 - travel
 
+    def plate_map_offsets(self) -> list[np.ndarray]:
+        """Per horizontal axis, the map probes' offsets from the plate centre: the centres of
+        n equal strips across the bottom face (25 over 0.25 m puts probes at 0 and +-0.1 m)."""
+        return [(np.arange(n) + 0.5) * (2 * half / n) - half
+                for n, half in zip(self.output.plate_map, self.plate_half_size)]
+
     def derived(self) -> dict[str, float]:
         """Derived quantities, as recorded in the output file's attributes."""
         return dict(h=self.h, particle_mass=self.particle_mass, c0=self.c0, acoustic_dt=self.acoustic_dt,
@@ -351,6 +360,10 @@ def _coerce(where: str, value: Any, f: dataclasses.Field) -> Any:
         value = tuple(float(v) for v in value)
         if not all(math.isfinite(v) for v in value):
             raise bad
+        if "int" in annotation:
+            if not all(v.is_integer() and v >= 1 for v in value):
+                raise SceneError(f"{where} = {list(value)!r}: expected positive integers ({meta['doc']})")
+            value = tuple(int(v) for v in value)
         return value
     if "str" in annotation and isinstance(value, str):
         if "float" in annotation and value != "brennen":
@@ -564,3 +577,9 @@ def _check_geometry(s: Scene) -> None:
             box = s.tank_extent + (s.tank.height,)
             if any(not (0 <= x <= e) for x, e in zip(pr.position, box)):
                 raise SceneError(f"probes.{pr.name}.position = {list(pr.position)!r}: outside the tank")
+    if s.output.plate_map:
+        if s.plate is None:
+            raise SceneError(f"output.plate_map = {list(s.output.plate_map)!r}: the scene has no [plate]")
+        if len(s.output.plate_map) != d - 1:
+            raise SceneError(f"output.plate_map = {list(s.output.plate_map)!r}: expected {d - 1} count(s), "
+                             "one per horizontal axis of the plate")

@@ -123,6 +123,10 @@ class Simulation:
         self.step_count = 0
         self.probe_rows = 0  # rows filled in the probe buffer since the last flush
         self.probe_times: list[float] = []
+        self.probe_steps: list[int] = []
+        self.map_every = scene.output.plate_map_every
+        self.map_shape = tuple(scene.output.plate_map)
+        self._maps: list[tuple[float, int, np.ndarray]] = []  # (time, step, map) not yet taken
         self.reset()
 
     # -- state ----------------------------------------------------------------------------
@@ -155,6 +159,8 @@ class Simulation:
         self.step_count = int(step)
         self.probe_rows = 0
         self.probe_times = []
+        self.probe_steps = []
+        self._maps = []
 
     def state(self) -> dict[str, np.ndarray]:
         """Fluid state in slot order (what a checkpoint must hold to resume bit for bit)."""
@@ -248,7 +254,7 @@ class Simulation:
             self.fluid.shepard(plate_bottom)
             self.fluid.gather_density(plate_accel)
         self.fluid.rates(plate_bottom, self.max_speed2, self.max_accel2)
-        if ti.static(self.probes.n > 0):
+        if ti.static(self.probes.n_points > 0):
             self.probes.sample(probe_row, plate_bottom)
         self.choose_dt()
         self.integrate(plate_bottom, plate_speed)
@@ -282,7 +288,7 @@ class Simulation:
 
     @ti.kernel
     def _phase_probes(self, plate_bottom: float, probe_row: ti.i32):
-        if ti.static(self.probes.n > 0):
+        if ti.static(self.probes.n_points > 0):
             self.probes.sample(probe_row, plate_bottom)
 
     @ti.kernel
@@ -345,6 +351,7 @@ class Simulation:
         else:
             self._run_phases(bottom, speed, accel, self.probe_rows, shepard, timer)
         self.probe_times.append(self.time)
+        self.probe_steps.append(self.step_count)
         self.probe_rows += 1
         read_start = time.perf_counter()
         health = self.health.to_numpy()
@@ -364,14 +371,30 @@ class Simulation:
         return StepInfo(dt=dt)
 
     def take_probe_rows(self) -> tuple[np.ndarray, np.ndarray]:
-        """Probe samples since the last call: times (n,) and pressures (n, n_probes)."""
+        """Probe samples since the last call: times (n,) and pressures (n, n_probes).
+
+        The plate map's rows of every `plate_map_every`-th step are kept for take_plate_maps()."""
         rows = self.probe_rows
-        values = self.probes.buffer.to_numpy()[:rows, : self.probes.n].astype(float) if rows else \
-            np.zeros((0, self.probes.n))
+        buffer = self.probes.buffer.to_numpy()[:rows].astype(float) if rows else np.zeros((0, self.probes.n))
+        values = buffer[:, : self.probes.n]
+        if self.probes.map_points:
+            for k, step in enumerate(self.probe_steps):
+                if step % self.map_every == 0:
+                    self._maps.append((self.probe_times[k], step, buffer[k, self.probes.n:].reshape(self.map_shape)))
         times = np.array(self.probe_times, dtype=float)
         self.probe_rows = 0
         self.probe_times = []
+        self.probe_steps = []
         return times, values
+
+    def take_plate_maps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Plate maps gathered by take_probe_rows since the last call: times (m,), steps (m,)
+        and gauge pressures (m, *plate_map) in Pa, indexed [map, x, y]."""
+        maps, self._maps = self._maps, []
+        if not maps:
+            return np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, *self.map_shape))
+        return (np.array([m[0] for m in maps]), np.array([m[1] for m in maps], dtype=np.int64),
+                np.stack([m[2] for m in maps]))
 
     def counts(self) -> dict[str, int]:
         return dict(fluid=self.particles.n_fluid, ghosts=int(self.particles.ghost_count[None]),

@@ -1,6 +1,7 @@
 """The 3D path: the seed's plate at coarse resolution (the same dimension-generic code as 2D)."""
 
 import numpy as np
+import pytest
 
 from taichi_sph import analysis, scene
 from taichi_sph.solver import Simulation
@@ -22,3 +23,44 @@ def test_coarse_3d_impact_is_symmetric_and_acoustic(cpu):
     theory = analysis.acoustic_theory(s.fluid.rho0, s.c0, s.plate.velocity)
     assert 0.9 * theory < centre.max() < 1.8 * theory
     assert np.all(np.isfinite(p))
+
+    # symmetric about both axes through the centre, as the named probes are
+    map_times, steps, maps = sim.take_plate_maps()
+    peak = maps[int(np.argmax(maps.max(axis=(1, 2))))]
+    np.testing.assert_allclose(peak, peak[::-1, :], rtol=0.02, atol=0.01 * theory)
+    np.testing.assert_allclose(peak, peak.T, rtol=0.02, atol=0.01 * theory)
+
+
+def test_plate_map_reads_the_named_probes_at_their_positions(cpu):
+    # The plate 0.15 m from the x = 0 wall: the flow is no longer symmetric in x, so a map
+    # with its axes swapped or reversed would disagree with the named probes
+    s = scene.load(SCENES / "plate3d.toml", ["resolution.dx=0.04", "time.end=0.0008", "plate.centre=[0.15, 0.8]"])
+    sim = Simulation(s)
+    t, p = run_probes(sim, s.time.end)
+    names = [pr.name for pr in s.probes]
+    theory = analysis.acoustic_theory(s.fluid.rho0, s.c0, s.plate.velocity)
+    xm, xp = p[:, names.index("XM")].max(), p[:, names.index("XP")].max()
+    assert abs(xm / xp - 1) > 0.05
+    # 25 x 25 probes every 10 steps; at the five named probes' positions the map reads what
+    # they read, so its layout ([map, x, y], offsets) is the named probes' one
+    map_times, steps, maps = sim.take_plate_maps()
+    assert maps.shape == (len(steps), 25, 25) and np.all(steps % 10 == 0) and len(steps) >= 3
+    rows = np.searchsorted(t, map_times)
+    np.testing.assert_array_equal(t[rows], map_times)
+    x_offsets, y_offsets = s.plate_map_offsets()
+    for probe in s.probes:
+        ix = int(np.argmin(np.abs(x_offsets - probe.position[0])))
+        iy = int(np.argmin(np.abs(y_offsets - probe.position[1])))
+        assert (x_offsets[ix], y_offsets[iy]) == pytest.approx(probe.position, abs=1e-12)
+        np.testing.assert_allclose(maps[:, ix, iy], p[rows, names.index(probe.name)], rtol=1e-6,
+                                   atol=1e-6 * theory, err_msg=probe.name)
+
+
+def test_coarse_3d_piston_pressure_and_front_speed(cpu):
+    from test_physics import check_piston
+    check_piston("piston3d.toml")
+
+
+def test_coarse_3d_hydrostatic_tank(cpu):
+    from test_physics import check_hydrostatic
+    check_hydrostatic("hydrostatic3d.toml")

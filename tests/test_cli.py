@@ -65,6 +65,32 @@ def test_report_matches_the_probe_series(plate_run):
     assert "P2" in text and "peak (bar)" in text
 
 
+def test_plate_map_is_stored_and_drawn(plate_run, tmp_path):
+    out, _ = plate_run
+    with h5py.File(out, "r") as f:
+        m = f["plate_map"]
+        steps, pressure = m["step"][...], m["pressure"][...]
+        assert pressure.shape == (len(steps), 25) and len(steps) >= 3
+        assert np.all(steps % m.attrs["every"] == 0) and np.all(np.diff(steps) == m.attrs["every"])
+        t, p2 = f["probes/time"][...], f["probes/P2"][...]
+        offsets = m.attrs["offsets_x"]
+        rows = np.searchsorted(t, m["time"][...])
+    centre = int(np.argmin(np.abs(offsets)))  # P2 is the map's middle point
+    np.testing.assert_allclose(pressure[:, centre], p2[rows], rtol=1e-6, atol=1.0)
+    png = tmp_path / "map.png"
+    proc = taichi_sph("report", str(out), "--plate-map", str(png))
+    assert "plate map: " in proc.stdout and png.stat().st_size > 10_000
+    peak = json.loads(taichi_sph("report", str(out), "--json").stdout)["plate_map"]
+    assert peak["peak_pa"] == pytest.approx(pressure.max())
+
+
+def test_plate_map_of_a_run_without_one_is_refused(tmp_path):
+    out = tmp_path / "still.h5"
+    taichi_sph("run", str(SCENES / "hydrostatic2d.toml"), "--set", "time.end=0.001", "--out", str(out), "--quiet")
+    proc = taichi_sph("report", str(out), "--plate-map", str(tmp_path / "x.png"), check=False)
+    assert proc.returncode == 2 and "holds no plate map" in proc.stderr and not (tmp_path / "x.png").exists()
+
+
 def test_existing_output_is_not_overwritten(plate_run):
     out, _ = plate_run
     before = out.stat().st_mtime_ns

@@ -28,18 +28,24 @@ def run_probes(sim, until):
 
 
 def test_hydrostatic_tank_stays_hydrostatic(cpu):
-    s = scene.load(SCENES / "hydrostatic2d.toml", ["time.end=0.5"])
+    check_hydrostatic("hydrostatic2d.toml")
+
+
+def check_hydrostatic(scene_file):
+    """After 0.4 s the probes read rho0 g (H - z) within 2 %, every particle is inside the
+    tank, and the kinetic energy is negligible against g H."""
+    s = scene.load(SCENES / scene_file, ["time.end=0.5"])
     sim = Simulation(s)
     t, p = run_probes(sim, s.time.end)
     g, rho0, depth = s.fluid.gravity, s.fluid.rho0, s.tank.water_depth
     late = t > 0.4
     for k, probe in enumerate(s.probes):
-        expected = rho0 * g * (depth - probe.position[1])
+        expected = rho0 * g * (depth - probe.position[-1])
         measured = p[late, k].mean()
         assert measured == pytest.approx(expected, rel=0.02), probe.name
     frame = sim.frame()
     x = frame["position"]
-    assert x[:, 1].min() >= 0.0 and x[:, 0].min() >= 0.0 and x[:, 0].max() <= s.tank.length
+    assert x[:, -1].min() >= 0.0 and np.all(x[:, :-1] >= 0.0) and np.all(x[:, :-1] <= s.tank_extent)
     # kinetic energy per unit mass against the potential scale g H: small and not growing
     speed2 = (frame["velocity"] ** 2).sum(axis=1)
     assert 0.5 * speed2.mean() < 1e-4 * g * depth
@@ -48,7 +54,14 @@ def test_hydrostatic_tank_stays_hydrostatic(cpu):
 
 @pytest.mark.parametrize("velocity,c0,end", [(2.0, 100.0, 0.008), (4.0, 200.0, 0.004)])
 def test_piston_pressure_and_front_speed(cpu, velocity, c0, end):
-    s = scene.load(SCENES / "piston2d.toml", [f"plate.velocity={velocity}", f"fluid.c0={c0}", f"time.end={end}"])
+    check_piston("piston2d.toml", [f"plate.velocity={velocity}", f"fluid.c0={c0}", f"time.end={end}"])
+
+
+def check_piston(scene_file, overrides=()):
+    """Front speed c0 and pressure rho0 c0 V (1 + 2V/c0), each within 5 %, for a piston scene
+    with probes `plate` (on it), `z075` and `z040` (fixed, upper and lower)."""
+    s = scene.load(SCENES / scene_file, list(overrides))
+    velocity, c0, end = s.plate.velocity, s.c0, s.time.end
     sim = Simulation(s)
     t, p = run_probes(sim, s.time.end)
     theory = analysis.acoustic_theory(s.fluid.rho0, c0, velocity)
@@ -58,12 +71,12 @@ def test_piston_pressure_and_front_speed(cpu, velocity, c0, end):
     # front arrival: where each fixed probe first reaches half the theory pressure
     arrive_upper = analysis.contact_time(t, p[:, names.index("z075")], 0.5 * theory)
     arrive_lower = analysis.contact_time(t, p[:, names.index("z040")], 0.5 * theory)
-    front_speed = (upper.position[1] - lower.position[1]) / (arrive_lower - arrive_upper)
+    front_speed = (upper.position[-1] - lower.position[-1]) / (arrive_lower - arrive_upper)
     assert front_speed == pytest.approx(c0, rel=0.05)
     # behind the front: the plateau at the upper probe, after the front has passed it by
     # a quarter of the run and before the floor's reflection could return
     k = names.index("z075")
-    window = (t > arrive_upper + 0.25 * end) & (t < min(end, (2 * depth - upper.position[1]) / c0))
+    window = (t > arrive_upper + 0.25 * end) & (t < min(end, (2 * depth - upper.position[-1]) / c0))
     assert window.sum() > 20
     assert p[window, k].mean() == pytest.approx(theory, rel=0.05)
     # and on the plate itself, over the same time

@@ -9,6 +9,7 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from taichi_sph import scene
@@ -92,6 +93,28 @@ def test_piston2d_plate_spans_tank():
     assert s.plate.width == s.tank.length == 0.4
     assert s.fluid.gravity == 0.0
     assert s.plate_centre == (0.2,)
+
+
+def test_plate_map_offsets_hold_the_named_probes():
+    s = scene.load(PLATE2D)
+    (x,) = s.plate_map_offsets()
+    assert len(x) == 25 and x[0] == pytest.approx(-0.12) and x[-1] == pytest.approx(0.12)
+    for probe in s.probes:  # P1, P2, P3 are map points
+        assert np.min(np.abs(x - probe.position[0])) < 1e-12
+
+
+def test_plate_map_needs_a_plate():
+    with pytest.raises(SceneError, match="output.plate_map.*no \\[plate\\]"):
+        scene.load(HYDRO2D, ["output.plate_map=[5]"])
+
+
+def test_submerged_plate_displaces_the_lattice():
+    s = scene.load(PLATE2D, ["resolution.dx=0.04", "plate.gap=-0.2"])
+    x = s.fluid_lattice()
+    assert s.n_fluid == len(x) < 150 * 25
+    bottom, top = s.plate_bottom0, s.plate_bottom0 + s.plate.thickness
+    over = np.abs(x[:, 0] - s.plate_centre[0]) < s.plate_half_size[0] + 0.02
+    assert not np.any(over & (x[:, 1] > bottom - 0.02) & (x[:, 1] < top + 0.02))
 
 
 def test_defaults_fill_optional_sections():
@@ -227,6 +250,11 @@ BAD_OVERRIDES = [
     ("plate-outside-left", ["plate.centre=[-1.0]"], ["plate.centre", "-1"]),
     ("plate-centre-wrong-length", ["plate.centre=[3.0, 0.5]"], ["plate.centre", "3.0, 0.5"]),
     ("plate-too-high", ["plate.gap=0.3"], ["plate.gap", "0.3"]),
+    ("plate-submerged-to-the-floor", ["plate.gap=-0.99"], ["plate.gap", "-0.99", "above the floor"]),
+    ("plate-map-wrong-length", ["output.plate_map=[25, 25]"], ["output.plate_map", "expected 1 count"]),
+    ("plate-map-fraction", ["output.plate_map=[2.5]"], ["output.plate_map", "positive integers"]),
+    ("plate-map-zero", ["output.plate_map=[0]"], ["output.plate_map", "positive integers"]),
+    ("plate-map-every-zero", ["output.plate_map_every=0"], ["output.plate_map_every", "0"]),
     ("plate-depth-in-2d", ["plate.depth=0.1"], ["plate.depth", "0.1"]),
     ("plate-negative-velocity", ["plate.velocity=-4"], ["plate.velocity", "-4"]),
     ("tank-width-in-2d", ["tank.width=1.0"], ["tank.width", "1.0"]),
@@ -447,7 +475,9 @@ def test_valid_3d_scene_accepted():
     raw["resolution"]["dx"] = 0.05
     raw["plate"].update(depth=0.25, centre=[0.5, 0.25])
     raw["probes"] = [{"name": "P2", "position": [0.0, 0.1], "on_plate": True}]
+    raw["output"]["plate_map"] = [5, 3]
     s = scene.from_dict(raw)
+    assert [len(o) for o in s.plate_map_offsets()] == [5, 3]
     assert s.tank_extent == (1.0, 0.5)
     assert s.lattice_counts == (20, 10, 20)
     assert s.plate_half_size == pytest.approx((0.125, 0.125, 0.006))
