@@ -185,5 +185,6 @@ def load_checkpoint(sim: Simulation, path: Path) -> None:
         if "checkpoint" not in f:
             raise RuntimeError(f"--resume {path}: the file holds no checkpoint")
         g = f["checkpoint"]
+        previous = {k: g[k][...] for k in ("velocity_prev", "density_prev") if k in g}  # Verlet's state n-1
         sim.set_state(g["position"][...], g["velocity"][...], g["density"][...], g["tag"][...],
-                      time=float(g.attrs["time"]), step=int(g.attrs["step"]))
+                      time=float(g.attrs["time"]), step=int(g.attrs["step"]), **previous)

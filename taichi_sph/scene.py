@@ -10,7 +10,7 @@ expected. `--set section.key=value` overrides go through the same checks.
     [resolution]  dx, h_over_dx
     [fluid]       rho0, c0 (m/s, or "brennen"), aeration, gamma, viscosity, gravity, ...
     [plate]       optional: width, depth (3D), thickness, centre, gap, velocity, velocity_table
-    [time]        end, cfl, shepard_every
+    [time]        end, cfl, shepard_every, scheme, verlet_euler_every
     [boundary]    ghost_pressure ("copy" as the seed, or "hydrostatic")
     [limits]      blow-up detection: max_density_deviation, min_dt
     [output]      frame_every
@@ -109,6 +109,11 @@ class Time:
     end: float = key(doc="simulated end time (s)", gt=0)
     cfl: float = key(0.2, doc="Courant number C of the time-step limit", gt=0, le=1.0)
     shepard_every: int = key(10, doc="apply the Shepard density filter every N steps (0: never)", ge=0)
+    scheme: str = key("euler", doc="time stepping: the seed's 'euler', or 'verlet' (Monaghan 1994, neutrally "
+                                   "stable; one Euler step every verlet_euler_every steps)",
+                      choices=("euler", "verlet"))
+    verlet_euler_every: int = key(40, doc="steps between the Verlet scheme's Euler steps, which tie its two "
+                                          "interleaved sequences together", ge=1)
 
 
 @dataclass(frozen=True)

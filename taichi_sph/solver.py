@@ -10,6 +10,15 @@ Time stepping is the seed's Euler scheme, with a^n and (d rho/dt)^n from state n
     u^{n+1} = u^n + a^n dt,   x^{n+1} = x^n + (u^n + u^{n+1}) dt / 2,   rho^{n+1} = rho^n + (d rho/dt)^n dt
     dt = C min(h / (c0 + max|u|), sqrt(h / max|a|))
 
+It amplifies an oscillation of frequency w by about 1 + (w dt)^2 / 4 per step. As an option
+(time.scheme = "verlet") the Verlet scheme of Monaghan (1994), as DualSPHysics uses it, is
+neutrally stable for w dt < 1 at the same one neighbour sweep per step:
+
+    u^{n+1} = u^{n-1} + 2 a^n dt,   rho^{n+1} = rho^{n-1} + 2 (d rho/dt)^n dt,   x^{n+1} = x^n + u^n dt + a^n dt^2 / 2
+
+with an Euler step (u^n, rho^n in place of u^{n-1}, rho^{n-1}) every verlet_euler_every steps
+and at the first, which keeps the two interleaved sequences from drifting apart.
+
 The host keeps the simulated time in float64 and hands the plate's height and speed, exact
 functions of time (scene.Scene.plate_bottom), to each step; it reads back dt and the health
 flags, one small transfer per step, and the probe buffer once per chunk of steps.
@@ -108,6 +117,11 @@ class Simulation:
         self.dt_field = ti.field(self.real, ())
         self.health = ti.field(ti.i32, 4)  # code, particle, flags raised, unused
 
+        self.verlet = scene.time.scheme == "verlet"
+        self.verlet_euler_every = scene.time.verlet_euler_every
+        if self.verlet:  # state n-1, for the leapfrog in time
+            self.velocity_prev = ti.Vector.field(scene.dim, self.real, self.particles.n_fluid)
+            self.density_prev = ti.field(self.real, self.particles.n_fluid)
         self.has_plate = scene.plate is not None
         self.walls = tuple(scene.tank_extent)
         self.domain_top = scene.tank.height
@@ -137,7 +151,10 @@ class Simulation:
         rho = s.hydrostatic_density(pos[:, -1])
         self.set_state(pos, np.zeros_like(pos), rho, np.full(len(pos), FLUID, dtype=np.int32), time=0.0, step=0)
 
-    def set_state(self, position, velocity, density, tag, time: float, step: int) -> None:
+    def set_state(self, position, velocity, density, tag, time: float, step: int,
+                  velocity_prev=None, density_prev=None) -> None:
+        """Load a fluid state; the Verlet scheme's state n-1 defaults to state n (its next step
+        is then an Euler step whatever the step number)."""
         p = self.particles
         n, cap = p.n_fluid, p.capacity
         full = np.zeros((cap, self.dim), dtype=self.np_real)
@@ -157,6 +174,12 @@ class Simulation:
         self.health.from_numpy(np.zeros(4, dtype=np.int32))
         self.time = float(time)
         self.step_count = int(step)
+        self.restart_verlet = velocity_prev is None
+        if self.verlet:
+            self.velocity_prev.from_numpy(np.asarray(velocity if velocity_prev is None else velocity_prev,
+                                                     dtype=self.np_real))
+            self.density_prev.from_numpy(np.asarray(density if density_prev is None else density_prev,
+                                                    dtype=self.np_real))
         self.probe_rows = 0
         self.probe_times = []
         self.probe_steps = []
@@ -166,8 +189,11 @@ class Simulation:
         """Fluid state in slot order (what a checkpoint must hold to resume bit for bit)."""
         p = self.particles
         n = p.n_fluid
-        return dict(position=p.position.to_numpy()[:n], velocity=p.velocity.to_numpy()[:n],
-                    density=p.density.to_numpy(), tag=p.tag.to_numpy()[:n])
+        state = dict(position=p.position.to_numpy()[:n], velocity=p.velocity.to_numpy()[:n],
+                     density=p.density.to_numpy(), tag=p.tag.to_numpy()[:n])
+        if self.verlet and not self.restart_verlet:
+            state.update(velocity_prev=self.velocity_prev.to_numpy(), density_prev=self.density_prev.to_numpy())
+        return state
 
     def frame(self) -> dict[str, np.ndarray]:
         """Fluid particles for output: position, velocity, density, pressure (Pa gauge), active."""
@@ -201,16 +227,23 @@ class Simulation:
             self.dt_field[None] = dt
 
     @ti.func
-    def integrate(self, plate_bottom, plate_speed):
+    def integrate(self, plate_bottom, plate_speed, euler_step):
         p = self.particles
         dt = self.dt_field[None]
         lo, hi = self.fluid.plate_box_or_empty(plate_bottom)
         for i in range(p.n_fluid):
             if p.tag[i] == FLUID:
                 u0 = p.velocity[i]
-                u1 = u0 + p.acceleration[i] * dt
-                x = p.position[i] + 0.5 * (u0 + u1) * dt
+                a = p.acceleration[i]
+                u1 = u0 + a * dt
+                x = p.position[i] + 0.5 * (u0 + u1) * dt  # = x + u0 dt + a dt^2 / 2, both schemes
                 rho = p.density[i] + p.density_rate[i] * dt
+                if ti.static(self.verlet):
+                    if not euler_step:
+                        u1 = self.velocity_prev[i] + 2.0 * dt * a
+                        rho = self.density_prev[i] + 2.0 * dt * p.density_rate[i]
+                    self.velocity_prev[i] = u0
+                    self.density_prev[i] = p.density[i]
                 if ti.static(self.fluid.pressure_floor):
                     rho = ti.max(rho, self.fluid.min_density)
                 finite = rho == rho and ti.abs(rho) < 1e30
@@ -245,7 +278,7 @@ class Simulation:
 
     @ti.kernel
     def _step(self, plate_bottom: float, plate_speed: float, plate_accel: float, probe_row: ti.i32,
-              shepard: ti.template()):
+              euler_step: ti.i32, shepard: ti.template()):
         for _ in range(1):
             self.max_speed2[None] = 0.0
             self.max_accel2[None] = 0.0
@@ -257,7 +290,7 @@ class Simulation:
         if ti.static(self.probes.n_points > 0):
             self.probes.sample(probe_row, plate_bottom)
         self.choose_dt()
-        self.integrate(plate_bottom, plate_speed)
+        self.integrate(plate_bottom, plate_speed, euler_step)
 
     @ti.kernel
     def _prepare(self, plate_bottom: float, plate_speed: float, plate_accel: float):
@@ -292,11 +325,11 @@ class Simulation:
             self.probes.sample(probe_row, plate_bottom)
 
     @ti.kernel
-    def _phase_integrate(self, plate_bottom: float, plate_speed: float):
+    def _phase_integrate(self, plate_bottom: float, plate_speed: float, euler_step: ti.i32):
         self.choose_dt()
-        self.integrate(plate_bottom, plate_speed)
+        self.integrate(plate_bottom, plate_speed, euler_step)
 
-    def _run_phases(self, bottom, speed, accel, row, shepard, timer) -> None:
+    def _run_phases(self, bottom, speed, accel, row, euler_step, shepard, timer) -> None:
         """One step as separate kernels, each timed with a device sync: timer(name, seconds)."""
         def timed(name, kernel, *args):
             start = time.perf_counter()
@@ -310,7 +343,7 @@ class Simulation:
             timed("shepard", self._phase_shepard, bottom, accel)
         timed("rates", self._phase_rates, bottom)
         timed("probes", self._phase_probes, bottom, row)
-        timed("integrate", self._phase_integrate, bottom, speed)
+        timed("integrate", self._phase_integrate, bottom, speed, euler_step)
 
     @ti.kernel
     def _count_pairs(self, plate_bottom: float) -> ti.i64:
@@ -346,10 +379,12 @@ class Simulation:
         if self.probe_rows == self.probes.chunk:
             raise RuntimeError("probe buffer full: call take_probe_rows() every `chunk` steps")
         bottom, speed, accel = self.plate_motion(self.time)
+        euler_step = int(self.restart_verlet or self.step_count % self.verlet_euler_every == 0)
         if timer is None:
-            self._step(bottom, speed, accel, self.probe_rows, bool(shepard))
+            self._step(bottom, speed, accel, self.probe_rows, euler_step, bool(shepard))
         else:
-            self._run_phases(bottom, speed, accel, self.probe_rows, shepard, timer)
+            self._run_phases(bottom, speed, accel, self.probe_rows, euler_step, shepard, timer)
+        self.restart_verlet = False
         self.probe_times.append(self.time)
         self.probe_steps.append(self.step_count)
         self.probe_rows += 1
