@@ -355,6 +355,9 @@ def test_3d_views_from_above_and_from_the_side():
 
     sim = simulation(tiny_3d_scene())
     with Renderer(sim, FrameOptions(size=SMALL, mode="particles")) as r:
+        # one frame first: once, in a cold CI run, lavapipe's very first 3D frame came back
+        # without the plate's mesh (not reproduced since); the views are judged from the next
+        r.render(camera="above")
         above, side = r.render(camera="above"), r.render(camera="side")
         cx, cy = r.layout.plot.x0 + r.layout.plot.width // 2, SMALL[1] - (r.layout.plot.y0 + r.layout.plot.height // 2)
     for image in (above, side):

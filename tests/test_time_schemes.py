@@ -15,6 +15,7 @@ from conftest import SCENES
 from test_physics import run_probes
 
 UNFILTERED_TANK = ["resolution.dx=0.04", "time.shepard_every=0", "time.end=0.5"]
+VERLET_PLATE = ["resolution.dx=0.04", "time.scheme=verlet", "time.cfl=0.2", "time.end=0.002"]
 
 
 def test_euler_without_the_filter_blows_up_in_a_still_tank(cpu):
@@ -37,8 +38,7 @@ def test_verlet_without_the_filter_keeps_a_still_tank_still(cpu):
 
 
 def test_verlet_plate_impact_at_the_seeds_courant_number(cpu):
-    s = scene.load(SCENES / "plate2d.toml", ["resolution.dx=0.04", "time.scheme=verlet", "time.cfl=0.2",
-                                            "time.end=0.002"])
+    s = scene.load(SCENES / "plate2d.toml", VERLET_PLATE)
     sim = Simulation(s)
     t, p = run_probes(sim, s.time.end)
     p2 = p[:, [pr.name for pr in s.probes].index("P2")]
@@ -48,7 +48,7 @@ def test_verlet_plate_impact_at_the_seeds_courant_number(cpu):
 
 def test_verlet_resumes_bit_for_bit_from_its_state(cpu):
     # 45 steps cross one of the scheme's Euler steps (every 40): a resume must carry step n-1
-    s = scene.load(SCENES / "plate2d.toml", ["resolution.dx=0.04", "time.scheme=verlet"])
+    s = scene.load(SCENES / "plate2d.toml", VERLET_PLATE)  # the scene above: its kernels are compiled
     straight = Simulation(s)
     for _ in range(45):
         straight.step()
