@@ -41,10 +41,11 @@ def test_plate_map_reads_the_named_probes_at_their_positions(cpu):
     theory = analysis.acoustic_theory(s.fluid.rho0, s.c0, s.plate.velocity)
     xm, xp = p[:, names.index("XM")].max(), p[:, names.index("XP")].max()
     assert abs(xm / xp - 1) > 0.05
-    # 25 x 25 probes every 10 steps; at the five named probes' positions the map reads what
+    # 25 x 25 probes every plate_map_every steps; at the five named probes' positions the map reads what
     # they read, so its layout ([map, x, y], offsets) is the named probes' one
     map_times, steps, maps = sim.take_plate_maps()
-    assert maps.shape == (len(steps), 25, 25) and np.all(steps % 10 == 0) and len(steps) >= 3
+    every = s.output.plate_map_every
+    assert maps.shape == (len(steps), 25, 25) and np.all(steps % every == 0) and len(steps) >= 3
     rows = np.searchsorted(t, map_times)
     np.testing.assert_array_equal(t[rows], map_times)
     x_offsets, y_offsets = s.plate_map_offsets()
