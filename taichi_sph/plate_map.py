@@ -31,11 +31,6 @@ class PlateMap:
         """Each probe's highest pressure over the run, shaped like one map."""
         return self.pressure.max(axis=0)
 
-    def value_at(self, offset) -> np.ndarray:
-        """The series at the map probe nearest to `offset` (m from the centre, per axis)."""
-        index = tuple(int(np.argmin(np.abs(o - x))) for o, x in zip(self.offsets, offset))
-        return self.pressure[(slice(None), *index)]
-
     def summary(self) -> str:
         k = self.at_peak()
         where = np.unravel_index(int(np.argmax(self.pressure[k])), self.pressure.shape[1:])

@@ -137,7 +137,7 @@ class Simulation:
         self.step_count = 0
         self.probe_rows = 0  # rows filled in the probe buffer since the last flush
         self.probe_times: list[float] = []
-        self.probe_steps: list[int] = []
+        self.probe_steps: list[int] = []  # not step_count - rows: a failing step writes a row but does not count
         self.map_every = scene.output.plate_map_every
         self.map_shape = tuple(scene.output.plate_map)
         self._maps: list[tuple[float, int, np.ndarray]] = []  # (time, step, map) not yet taken
