@@ -84,11 +84,35 @@ def test_plate_map_is_stored_and_drawn(plate_run, tmp_path):
     assert peak["peak_pa"] == pytest.approx(pressure.max())
 
 
+def test_plate_map_movie_has_every_map_and_the_peak_frame(plate_run, tmp_path):
+    """`render --plate-map`: one frame per stored map, and a still at the peak whose pixel over
+    the hottest map point shows the map's highest pressure (the default range is 0 .. that)."""
+    import imageio.v2 as imageio
+
+    from taichi_sph.render.colours import decode
+    from taichi_sph.render.plate_map_view import MapLayout
+
+    out, _ = plate_run
+    movie = tmp_path / "map.mp4"
+    proc = taichi_sph("render", str(out), "--plate-map", "--out", str(movie), "--size", "400x240", "--fps", "10")
+    with h5py.File(out, "r") as f:
+        pressure = f["plate_map/pressure"][...]
+    assert f"{len(pressure)} plate maps" in proc.stdout
+    assert imageio.get_reader(movie).count_frames() == len(pressure)
+    k, point = np.unravel_index(np.argmax(pressure), pressure.shape)
+    image = imageio.imread(tmp_path / "map_peak.png")[:, :, :3]
+    lay = MapLayout.fit((400, 240), 8.0)
+    t, distance = decode(image[lay.pixel_of_point(0, (point + 0.5) / pressure.shape[1], 0.5)])
+    assert distance < 2 and t == pytest.approx(1.0, abs=1.5 / 255)
+
+
 def test_plate_map_of_a_run_without_one_is_refused(tmp_path):
     out = tmp_path / "still.h5"
     taichi_sph("run", str(SCENES / "hydrostatic2d.toml"), "--set", "time.end=0.001", "--out", str(out), "--quiet")
     proc = taichi_sph("report", str(out), "--plate-map", str(tmp_path / "x.png"), check=False)
     assert proc.returncode == 2 and "holds no plate map" in proc.stderr and not (tmp_path / "x.png").exists()
+    proc = taichi_sph("render", str(out), "--plate-map", "--out", str(tmp_path / "m.mp4"), check=False)
+    assert proc.returncode == 2 and "holds no plate map" in proc.stderr and not (tmp_path / "m.mp4").exists()
 
 
 def test_existing_output_is_not_overwritten(plate_run):

@@ -491,3 +491,49 @@ def test_no_vulkan_driver_is_a_clear_error(tmp_path):
                           timeout=120)
     assert done.returncode == 7, done.stdout + done.stderr
     assert "mesa-vulkan-drivers" in done.stdout and "GPU" in done.stdout
+
+
+# ------------------------------------------------------------------------------ the plate map
+
+
+def map_value_at(image, layout, panel, fx, fy, value_range):
+    """Pressure decoded from the frame at fractions (fx, fy) of the face in a panel."""
+    from taichi_sph.render.colours import decode
+
+    row, col = layout.pixel_of_point(panel, fx, fy)
+    t, distance = decode(image[row, col])
+    assert distance < 2, f"pixel ({row}, {col}) is not a colormap colour: {image[row, col]}"
+    return value_range[0] + float(t) * (value_range[1] - value_range[0])
+
+
+@pytest.mark.parametrize("shape", [(5, 4), (7,)])
+def test_plate_map_frames_show_each_point_and_the_running_peak(shape):
+    """Over each map point's centre the frame shows that point's pressure, x across and y up,
+    in the 'now' panel and the 'peak so far' panel; a swapped axis or panel would fail."""
+    from taichi_sph.render.plate_map_view import PlateMapRenderer
+
+    backend.init("cpu")
+    grids = np.meshgrid(*[np.arange(n, dtype=float) for n in shape], indexing="ij")
+    now = 1e5 * (3.0 * grids[0] + (0.5 * grids[1] if len(shape) == 2 else 0.0))  # Pa: x weighs 6x y
+    peak = now[::-1].copy()  # a different map in the second panel
+    value_range = (0.0, 2e6)
+    half = (0.125, 0.1)[:len(shape)]
+    with PlateMapRenderer(shape, half, size=(400, 240), pressure_range=value_range) as r:
+        image = r.render(now, peak, 1.25e-4)
+        lay = r.layout
+    assert image.shape == (240, 400, 3)
+    step = (value_range[1] - value_range[0]) / 255
+    for index in np.ndindex(*shape):
+        fx = (index[0] + 0.5) / shape[0]
+        fy = (index[1] + 0.5) / shape[1] if len(shape) == 2 else 0.5
+        assert map_value_at(image, lay, 0, fx, fy, value_range) == pytest.approx(now[index], abs=step)
+        assert map_value_at(image, lay, 1, fx, fy, value_range) == pytest.approx(peak[index], abs=step)
+
+
+def test_plate_map_frames_pick_every_map_or_a_spread_with_the_peak():
+    from taichi_sph.render.plate_map_view import frame_indices
+
+    assert frame_indices(50, 7, 200).tolist() == list(range(50))
+    picked = frame_indices(5000, 1234, 200)
+    assert 1234 in picked and picked[0] == 0 and picked[-1] == 4999 and len(picked) <= 201
+    assert np.all(np.diff(picked) > 0)

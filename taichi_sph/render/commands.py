@@ -1,7 +1,7 @@
 """The renderer's command-line parts, wired into taichi_sph.cli:
 
     taichi-sph render FILE.h5 [--out movie.mp4 | folder] [--fps] [--size WxH] [--range PMIN,PMAX]
-                     [--mode contour|particles] [--stills t1,t2] ...
+                     [--mode contour|particles] [--stills t1,t2] [--plate-map] ...
     taichi-sph view SCENE [--set KEY=VALUE] [--arch] [--max-frames N] [--screenshot PNG] ...
     taichi-sph run ... --movie PATH.mp4 [--stills t1,t2] [--fps] [--size] [--range] ...
 
@@ -50,6 +50,11 @@ def add_parsers(subparsers) -> None:
     r.add_argument("--out", help="movie file (.mp4) or a folder for PNG frames (default renders/<file stem>.mp4)")
     r.add_argument("--stills", metavar="T1,T2,...", help="also write PNG stills of the frames nearest these times (s)")
     r.add_argument("--arch", default="cpu", help="Taichi backend for rendering (default cpu)")
+    r.add_argument("--plate-map", action="store_true",
+                   help="render the plate's bottom-face pressure map over time (the map then, and each "
+                        "point's peak so far) instead of the particle frames; the run must store "
+                        "output.plate_map. Default --out renders/<file stem>_plate_map.mp4, and the frame "
+                        "at the peak goes beside it as <stem>_peak.png")
     _frame_arguments(r)
 
     v = subparsers.add_parser("view", help="simulate a scene in a live window")
@@ -126,6 +131,8 @@ def hook_from_args(args, sim):
 
 def cmd_render(args) -> int:
     options = frame_options(args)  # options first: a bad value is reported before Taichi loads
+    if args.plate_map:
+        return _render_plate_map(args, options)
     out = Path(args.out) if args.out else Path("renders") / f"{Path(args.file).stem}.mp4"
     stills = parse_times(args.stills) if args.stills else ()
     fps = parse_fps(args.fps)
@@ -134,6 +141,22 @@ def cmd_render(args) -> int:
     result = render_file(args.file, out, fps=fps, size=options.size, stills=stills,
                          arch=args.arch, options=options, progress=True)
     print(f"{args.file}: {result['frames']} frames -> {result['out']}")
+    for path in result["stills"]:
+        print(f"  still: {path}")
+    return 0
+
+
+def _render_plate_map(args, options: FrameOptions) -> int:
+    from .plate_map_view import render_plate_map_file
+
+    out = Path(args.out) if args.out else Path("renders") / f"{Path(args.file).stem}_plate_map.mp4"
+    stills = parse_times(args.stills) if args.stills else ()
+    result = render_plate_map_file(args.file, out, fps=parse_fps(args.fps), size=options.size,
+                                   pressure_range=options.pressure_range, stills=stills, arch=args.arch,
+                                   progress=True)
+    t, peak = result["peak"]
+    print(f"{args.file}: {result['frames']} plate maps -> {result['out']}; highest {peak * 1e-5:.3f} bar "
+          f"at t = {t:.6f} s")
     for path in result["stills"]:
         print(f"  still: {path}")
     return 0
