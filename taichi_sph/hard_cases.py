@@ -110,6 +110,14 @@ class FastIntoAerated(Case):
     what = "V = 7 m/s into 1.6 % aeration: c0 = 86 m/s, Mach 0.08, the matrix's hardest impact"
 
 
+class FastSchemeIntoAerated(Case):
+    name = "verlet-c0.3-v7-aeration-1.6"
+    # the README's fast setting (the whole 2D impact in under a minute here) on the hardest
+    # impact: Verlet is neutrally stable where Euler grows, so it may take steps 3x the seed's
+    overrides = ("time.scheme=verlet", "time.cfl=0.3", *FastIntoAerated.overrides)
+    what = "the fast setting, Verlet at C = 0.3 (3x the seed's step), on the hardest impact (V = 7, 1.6 %)"
+
+
 class SeedStart(Case):
     name = "seed-start-gap-0.1"
     overrides = ("plate.gap=0.1", "time.end=0.035")
@@ -241,7 +249,7 @@ class Precision(Case):
                 f"{100 * m['relative_difference']:.2f} % apart")
 
 
-CASES = {c.name: c for c in (SoundSpeed1480(), FastIntoAerated(), SeedStart(), ThinPlate(), Splash(),
+CASES = {c.name: c for c in (SoundSpeed1480(), FastIntoAerated(), FastSchemeIntoAerated(), SeedStart(), ThinPlate(), Splash(),
                              StillTank(), Precision())}
 
 

@@ -27,7 +27,7 @@ def run(name):
     return outcome.metrics
 
 
-@pytest.mark.parametrize("name", ["c0-1480", "v7-aeration-1.6"])
+@pytest.mark.parametrize("name", ["c0-1480", "v7-aeration-1.6", "verlet-c0.3-v7-aeration-1.6"])
 def test_impact_runs_through_and_its_acoustic_plateau_holds(cpu, name):
     m = run(name)
     assert m["acoustic_ratio"] == pytest.approx(1.0, abs=0.10)

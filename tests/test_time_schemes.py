@@ -15,7 +15,8 @@ from conftest import SCENES
 from test_physics import run_probes
 
 UNFILTERED_TANK = ["resolution.dx=0.04", "time.shepard_every=0", "time.end=0.5"]
-VERLET_PLATE = ["resolution.dx=0.04", "time.scheme=verlet", "time.cfl=0.2", "time.end=0.002"]
+# the README's fast setting: Verlet at three times the seed's Courant number
+VERLET_PLATE = ["resolution.dx=0.04", "time.scheme=verlet", "time.cfl=0.3", "time.end=0.002"]
 
 
 def test_euler_without_the_filter_blows_up_in_a_still_tank(cpu):
@@ -37,7 +38,7 @@ def test_verlet_without_the_filter_keeps_a_still_tank_still(cpu):
         assert p[late, k].mean() == pytest.approx(expected, rel=0.03), probe.name
 
 
-def test_verlet_plate_impact_at_the_seeds_courant_number(cpu):
+def test_verlet_plate_impact_at_three_times_the_seeds_courant_number(cpu):
     s = scene.load(SCENES / "plate2d.toml", VERLET_PLATE)
     sim = Simulation(s)
     t, p = run_probes(sim, s.time.end)
