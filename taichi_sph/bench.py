@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 SCENE_DIR = Path(__file__).resolve().parents[1] / "scenes"
+BLOCK = 10  # steps per timed block
 PHASES = ("ghosts", "grid", "shepard", "rates", "probes", "integrate", "host", "output")
 
 
@@ -38,6 +39,10 @@ class BenchResult:
     wall_s: float
     steps_per_s: float
     particle_steps_per_s: float
+    # this machine's speed varies with what else its host runs: the fastest block of
+    # BLOCK steps shows what the step costs undisturbed, beside the mean above
+    fastest_block_step_s: float = 0.0
+    fastest_block_particle_steps_per_s: float = 0.0
     phase_s: dict[str, float] = field(default_factory=dict)  # per step, seconds
     phase_total_s: float = 0.0  # sum of the phases, per step
     phased_step_s: float = 0.0  # wall time per step of the split run (phases + what glues them)
@@ -50,6 +55,8 @@ class BenchResult:
                f"  particles: {self.fluid} fluid, {self.ghosts} ghosts; {self.mean_neighbours:.1f} neighbours each",
                f"  compile {self.compile_s:.2f} s; {self.steps} steps in {self.wall_s:.3f} s: "
                f"{self.steps_per_s:.1f} steps/s, {self.particle_steps_per_s:.3g} particle-steps/s",
+               f"  fastest block of {BLOCK} steps: {1e3 * self.fastest_block_step_s:.3f} ms per step, "
+               f"{self.fastest_block_particle_steps_per_s:.3g} particle-steps/s",
                f"  split per step (separate kernels, synced): phases {1e3 * self.phase_total_s:.3f} ms "
                f"of {1e3 * self.phased_step_s:.3f} ms per split step:"]
         for name in PHASES:
@@ -101,10 +108,20 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
     ti.sync()
 
     start = clock.perf_counter()
+    fastest = np.inf
+    block_start, in_block = start, 0
     for _ in range(steps):
         _step(sim)
+        in_block += 1
+        if in_block == BLOCK:
+            ti.sync()
+            now = clock.perf_counter()
+            fastest = min(fastest, (now - block_start) / BLOCK)
+            block_start, in_block = now, 0
     ti.sync()
     wall = clock.perf_counter() - start
+    if not np.isfinite(fastest):  # fewer steps than a block
+        fastest = wall / steps
 
     phase = defaultdict(float)
 
@@ -136,7 +153,8 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
         case=s.info.name if Path(case).suffix != ".toml" else str(case), arch=be.arch, arch_started=be.started,
         fp=be.fp, dx=s.resolution.dx, fluid=counts["fluid"], ghosts=counts["ghosts"],
         mean_neighbours=neighbours, steps=steps, compile_s=compile_s, wall_s=wall, steps_per_s=steps / wall,
-        particle_steps_per_s=counts["fluid"] * steps / wall, phase_s={**per_step, "output": output},
+        particle_steps_per_s=counts["fluid"] * steps / wall, fastest_block_step_s=fastest,
+        fastest_block_particle_steps_per_s=counts["fluid"] / fastest, phase_s={**per_step, "output": output},
         phase_total_s=sum(per_step.values()) + output, phased_step_s=phased_wall / steps + output,
         host_peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         device_field_mb=field_bytes / 2 ** 20, device_bytes_per_particle=field_bytes / counts["fluid"])

@@ -9,7 +9,8 @@ import pytest
 from conftest import ROOT
 
 FIELDS = ("case", "arch", "fp", "dx", "fluid", "ghosts", "mean_neighbours", "steps", "compile_s", "wall_s",
-          "steps_per_s", "particle_steps_per_s", "phase_s", "phase_total_s", "phased_step_s",
+          "steps_per_s", "particle_steps_per_s", "fastest_block_step_s", "fastest_block_particle_steps_per_s",
+          "phase_s", "phase_total_s", "phased_step_s",
           "host_peak_rss_mb", "device_field_mb", "device_bytes_per_particle")
 
 
@@ -24,6 +25,10 @@ def test_bench_json_has_every_field_and_phases_add_up():
     assert result["fluid"] == 150 * 25 and result["ghosts"] > 0
     assert result["particle_steps_per_s"] > 0 and result["steps"] == 30
     assert result["particle_steps_per_s"] == pytest.approx(result["fluid"] * result["steps"] / result["wall_s"])
+    # the fastest block of 10 steps is no slower than the mean step
+    assert 0 < result["fastest_block_step_s"] <= result["wall_s"] / result["steps"]
+    assert result["fastest_block_particle_steps_per_s"] == pytest.approx(
+        result["fluid"] / result["fastest_block_step_s"])
     # 2D, h = 1.3 dx: about pi (2.6)^2 = 21 neighbours in the bulk, fewer at the surface
     assert 12 < result["mean_neighbours"] < 24
     for phase in ("ghosts", "grid", "rates", "probes", "integrate", "host", "output"):
