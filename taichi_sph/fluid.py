@@ -20,7 +20,12 @@ Optional, off unless a scene asks (compiled out when off):
     into an unbounded tension that pulls them into clumps;
     Monaghan (1992) artificial viscosity, alpha = fluid.artificial_viscosity:
     d u_i / dt -= sum_j m Pi_ij grad_i W_ij,  Pi_ij = -alpha c0 mu_ij / rho_bar_ij for u_ij . x_ij < 0,
-    mu_ij = h u_ij . x_ij / (r^2 + 0.01 h^2)
+    mu_ij = h u_ij . x_ij / (r^2 + 0.01 h^2);
+    delta-SPH density diffusion (Molteni & Colagrossi 2009), delta = fluid.delta_sph:
+    d rho_i / dt += delta h c0 sum_j psi_ij . grad_i W_ij V_j,  psi_ij = 2 (rho_j - rho_i) x_ji / r^2,
+    which with grad_i W_ij = F x_ij is 2 delta h c0 sum_j (rho_j - rho_i) (-F) V_j: density
+    diffuses towards the neighbours' (-F > 0). This plain form also diffuses the hydrostatic
+    gradient (Antuono et al. 2012 correct that); over an impact's milliseconds it does not matter.
 Both rates come from one sweep over the neighbours: they depend only on state n (Euler).
 """
 
@@ -45,6 +50,7 @@ class FluidModel:
         self.nu = f.viscosity / f.rho0
         self.viscous = f.viscosity > 0
         self.alpha = f.artificial_viscosity
+        self.diffusion = 2.0 * f.delta_sph * scene.h * scene.c0  # delta-SPH: 2 delta h c0
         self.pressure_floor = f.min_pressure is not None
         # the density at which Tait gives min_pressure: the floor is applied to density, so
         # the particle's volume m/rho, not only its pressure, stops at cavitation
@@ -132,6 +138,7 @@ class FluidModel:
                 if ti.static(self.has_plate):
                     near = self.bnd.near_plate(xi, lo, hi)
                 drho = 0.0
+                density_diffusion = 0.0
                 acc = ti.Vector.zero(self.p.real, self.dim)
                 base = self.grid.cell_coord(xi)
                 for group in range(self.grid.row_groups):
@@ -150,6 +157,8 @@ class FluidModel:
                                     u_ij = ui - self.p.velocity_s[j]
                                     inv_rho_j = self.p.inv_density_s[j]
                                     drho += f * u_ij.dot(x_ij)
+                                    if ti.static(self.diffusion > 0):
+                                        density_diffusion -= (self.p.density_s[j] - self.p.density_s[k]) * f * inv_rho_j
                                     acc -= ((p_i + self.p.pressure_s[j]) * inv_rho_i * inv_rho_j * f) * x_ij
                                     if ti.static(self.viscous):  # mu_i + mu_j = nu (rho_i + rho_j)
                                         acc += (self.nu * (inv_rho_i + inv_rho_j) * f * r2 / (r2 + self.eta2)) * u_ij
@@ -161,6 +170,8 @@ class FluidModel:
                                             acc += (self.alpha * self.c0 * mu / rho_bar * f) * x_ij
                 acc = acc * self.mass + g
                 i = self.grid.sorted_id[k]
+                if ti.static(self.diffusion > 0):
+                    drho += self.diffusion * density_diffusion
                 self.p.density_rate[i] = drho * self.mass
                 self.p.acceleration[i] = acc
                 ti.atomic_max(max_speed2[None], ui.dot(ui))

@@ -86,6 +86,8 @@ class Fluid:
                                                "unset: no floor, as in the seed")
     artificial_viscosity: float = key(0.0, doc="Monaghan artificial viscosity alpha (0: off, as in the seed)",
                                       ge=0, le=1.0)
+    delta_sph: float = key(0.0, doc="delta-SPH density diffusion coefficient delta of Molteni & Colagrossi "
+                                    "(2009), typically 0.1 (0: off, as in the seed)", ge=0, le=1.0)
     mixture_pressure: float = key(1.156e5, doc="pressure p in Brennen's aerated sound speed (Pa)", gt=0)
     polytropic_k: float = key(1.0, doc="polytropic index k in Brennen's aerated sound speed", gt=0)
     gas_density: float = key(1.2, doc="air density in Brennen's aerated sound speed (kg/m^3)", gt=0)

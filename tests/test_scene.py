@@ -235,6 +235,7 @@ BAD_OVERRIDES = [
     ("end-nan", ["time.end=nan"], ["time.end", "nan"]),
     ("end-inf", ["time.end=inf"], ["time.end", "inf"]),
     ("viscosity-minus-inf", ["fluid.viscosity=-inf"], ["fluid.viscosity", "-inf"]),
+    ("delta-sph-negative", ["fluid.delta_sph=-0.1"], ["fluid.delta_sph", "-0.1"]),
     ("dx-zero", ["resolution.dx=0"], ["resolution.dx", "0"]),
     ("dx-negative", ["resolution.dx=-0.01"], ["resolution.dx", "-0.01"]),
     ("dx-too-coarse", ["resolution.dx=0.3"], ["resolution.dx", "0.3"]),

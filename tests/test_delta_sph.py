@@ -1,0 +1,67 @@
+"""delta-SPH density diffusion (fluid.delta_sph, Molteni & Colagrossi 2009), off in the seed.
+
+The term is checked against a brute-force sum over a disturbed still tank, and on the plate
+impact, where it damps the ringing after contact while the acoustic plateau holds.
+"""
+
+import numpy as np
+import pytest
+
+from taichi_sph import analysis, scene
+from taichi_sph.kernel import normalisation
+from taichi_sph.solver import Simulation
+
+from conftest import SCENES
+from test_physics import run_probes
+
+TANK = ["resolution.dx=0.05", "fluid.gravity=0"]  # uniform density: only the bump differs
+DELTA = 0.1
+
+
+def density_rates(overrides, bump_particle, bump):
+    """Density rates of a still tank whose particle `bump_particle` is `bump` denser."""
+    s = scene.load(SCENES / "hydrostatic2d.toml", TANK + overrides)
+    sim = Simulation(s)
+    state = sim.state()
+    state["density"][bump_particle] *= 1.0 + bump
+    sim.set_state(**state, time=0.0, step=0)
+    sim.prepare_sorted()
+    sim._phase_rates(0.0)
+    return s, state, sim.particles.density_rate.to_numpy()
+
+
+def test_density_diffusion_matches_a_brute_force_sum(cpu):
+    s0 = scene.load(SCENES / "hydrostatic2d.toml", TANK)
+    pos = s0.fluid_lattice()
+    middle = np.array([s0.tank.length / 2, s0.tank.water_depth / 2])
+    bumped = int(np.argmin(np.linalg.norm(pos - middle, axis=1)))  # deep inside: no wall in reach
+    _, state, plain = density_rates([], bumped, 0.01)
+    s, _, diffused = density_rates([f"fluid.delta_sph={DELTA}"], bumped, 0.01)
+
+    # 2 delta h c0 sum_j (rho_j - rho_i) (-F_ij) m / rho_j, F = -5 a_d (1 - q/2)^3 / h^2
+    x, rho = state["position"], state["density"].astype(float)
+    h, m = s.h, s.particle_mass
+    r = np.linalg.norm(x - x[bumped], axis=1)
+    near = (r < 2 * h) & (r > 0)
+    minus_f = 5 * normalisation(2, h) * (1 - r[near] / (2 * h)) ** 3 / h ** 2
+    expected = 2 * DELTA * h * s.c0 * np.sum((rho[near] - rho[bumped]) * minus_f * m / rho[near])
+    assert expected < 0  # the denser particle loses density to its neighbours
+    assert diffused[bumped] - plain[bumped] == pytest.approx(expected, rel=1e-3)
+    # ... and its neighbours gain it: the term conserves mass (sum of V_i d rho_i / dt)
+    gain = (diffused - plain) * m / rho
+    assert np.all(gain[near] > 0)
+    assert abs(gain.sum()) < 1e-3 * abs(gain[bumped])
+
+
+def acoustic(overrides):
+    s = scene.load(SCENES / "plate2d.toml", ["resolution.dx=0.04", "time.end=0.002", "time.cfl=0.2", *overrides])
+    t, p = run_probes(Simulation(s), s.time.end)
+    p2 = p[:, [pr.name for pr in s.probes].index("P2")]
+    return analysis.acoustic_check(t, p2, s.fluid.rho0, s.c0, s.plate.velocity, s.plate.width / 2)
+
+
+def test_density_diffusion_damps_the_ringing_and_keeps_the_plateau(cpu):
+    plain = acoustic([])
+    diffused = acoustic([f"fluid.delta_sph={DELTA}"])
+    assert diffused.ratio == pytest.approx(1.0, abs=0.10)
+    assert diffused.overshoot < plain.overshoot
