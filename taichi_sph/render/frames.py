@@ -21,7 +21,7 @@ from .colours import Colormap
 from .layout import Layout
 from .options import FrameOptions
 from .plane import PlaneRenderer
-from .text import draw_text
+from .text import draw_text, label_colour_bar
 from .window import capture, open_window
 
 
@@ -82,17 +82,11 @@ class Renderer:
         mode = mode or self.options.mode
         quantity = self.colour_quantity(mode, colour_by or self.options.colour_by)
         lay, font = self.layout, self.layout.font_px
-        h = lay.height
         draw_text(image, self.title(mode, camera or self.options.camera), lay.plot.x0, 0.3 * font, font,
                   colours.TEXT)
         low, high = self.value_range(quantity)
         unit, scale = ("p (bar)", 1e-5) if quantity == "pressure" else ("|u| (m/s)", 1.0)
-        x = lay.bar.x1 + 0.4 * font
-        for value, row in ((low, lay.bar.y0), ((low + high) / 2, (lay.bar.y0 + lay.bar.y1) / 2),
-                           (high, lay.bar.y1)):
-            draw_text(image, f"{value * scale:.3g}", x, h - row, font, colours.TEXT, valign="middle")
-        draw_text(image, unit, lay.width - 0.4 * font, h - lay.bar.y1 - 0.9 * font, font, colours.TEXT,
-                  align="right", valign="bottom")
+        label_colour_bar(image, lay.bar, font, low, high, unit, scale, colours.TEXT)
         return image
 
     def render(self, mode: str | None = None, colour_by: str | None = None, camera: str | None = None) -> np.ndarray:

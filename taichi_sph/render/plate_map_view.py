@@ -25,7 +25,7 @@ from . import colours
 from .colours import Colormap
 from .errors import usage_error
 from .layout import Rect
-from .text import draw_text, text_width
+from .text import draw_text, label_colour_bar, text_width
 from .window import capture, open_window
 
 PANELS = ("now", "peak so far")
@@ -156,12 +156,7 @@ class PlateMapRenderer:
             hx = self.half[0] * 1e3
             for x, text, align in ((rect.x0, f"x = {-hx:.0f} mm", "left"), (rect.x1, f"{hx:+.0f} mm", "right")):
                 draw_text(image, text, x, h - rect.y0 + 0.3 * font, font, colours.TEXT, align=align)
-        low, high = self.pressure_range
-        x = lay.bar.x1 + 0.4 * font
-        for value, row in ((low, lay.bar.y0), ((low + high) / 2, (lay.bar.y0 + lay.bar.y1) / 2), (high, lay.bar.y1)):
-            draw_text(image, f"{value * 1e-5:.3g}", x, h - row, font, colours.TEXT, valign="middle")
-        draw_text(image, "p (bar)", lay.width - 0.4 * font, h - lay.bar.y1 - 0.9 * font, font, colours.TEXT,
-                  align="right", valign="bottom")
+        label_colour_bar(image, lay.bar, font, *self.pressure_range, "p (bar)", 1e-5, colours.TEXT)
         return image
 
     def close(self) -> None:

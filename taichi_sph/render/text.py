@@ -62,3 +62,15 @@ def draw_text(image: np.ndarray, text: str, x: float, y: float, size_px: int, co
     region = image[top + r0:top + r1, left + c0:left + c1].astype(np.float32)
     ink = np.asarray(colour, dtype=np.float32)  # bytes
     image[top + r0:top + r1, left + c0:left + c1] = (region * (1 - alpha) + ink * alpha + 0.5).astype(np.uint8)
+
+
+def label_colour_bar(image: np.ndarray, bar, font_px: int, low: float, high: float, unit: str,
+                     scale: float = 1.0, colour=(0, 0, 0)) -> None:
+    """Write the low, middle and high values (times `scale`) beside a colour bar, and its unit
+    above it. `bar` is the bar's pixel Rect, rows counted from the bottom (layout.Rect)."""
+    h, w = image.shape[:2]
+    x = bar.x1 + 0.4 * font_px
+    for value, row in ((low, bar.y0), ((low + high) / 2, (bar.y0 + bar.y1) / 2), (high, bar.y1)):
+        draw_text(image, f"{value * scale:.3g}", x, h - row, font_px, colour, valign="middle")
+    draw_text(image, unit, w - 0.4 * font_px, h - bar.y1 - 0.9 * font_px, font_px, colour, align="right",
+              valign="bottom")
