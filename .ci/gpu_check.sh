@@ -17,3 +17,6 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT
 .venv/bin/taichi-sph bench --arch cuda --case plate2d --steps 500 --json | tee "$OUT/bench2d.json"
 time .venv/bin/taichi-sph run scenes/plate3d.toml --arch cuda --out "$OUT/plate3d.h5" --force --quiet | tee "$OUT/plate3d.txt"
 .venv/bin/taichi-sph report "$OUT/plate3d.h5" --plate-map "$OUT/plate3d_map.png" | tee -a "$OUT/plate3d.txt"
+# the map over time as a GGUI movie (needs the machine's Vulkan driver; a failure here loses nothing above)
+.venv/bin/taichi-sph render "$OUT/plate3d.h5" --plate-map --arch cuda --out "$OUT/plate3d_map.mp4" 2>&1 \
+    | tail -n 3 | tee -a "$OUT/plate3d.txt"
