@@ -350,24 +350,34 @@ def test_memory_stays_flat_over_300_frames():
 # ------------------------------------------------------------------------------ 3D
 
 
+def plate_covers(image, cx, cy) -> float:
+    """Fraction of plate-red pixels in a 9 x 9 window around (cx, cy) (a window, not one
+    pixel: lavapipe's depth test lets a dot through at times)."""
+    window = image[cy - 4:cy + 5, cx - 4:cx + 5].astype(int)
+    return float(((window[..., 0] > 150) & (window[..., 1] < 80) & (window[..., 2] < 80)).mean())
+
+
 def test_3d_views_from_above_and_from_the_side():
     from taichi_sph.render import FrameOptions, Renderer
 
     sim = simulation(tiny_3d_scene())
     with Renderer(sim, FrameOptions(size=SMALL, mode="particles")) as r:
-        # one frame first: once, in a cold CI run, lavapipe's very first 3D frame came back
-        # without the plate's mesh (not reproduced since); the views are judged from the next
-        r.render(camera="above")
-        above, side = r.render(camera="above"), r.render(camera="side")
         cx, cy = r.layout.plot.x0 + r.layout.plot.width // 2, SMALL[1] - (r.layout.plot.y0 + r.layout.plot.height // 2)
+        # In two cold CI runs (never when reproduced by hand), lavapipe returned the first one
+        # or two 3D frames of a process without the plate's mesh; the view is judged on the
+        # first of four identical frames that has it, and a renderer that never draws the
+        # plate still fails.
+        frames = []
+        for _ in range(4):
+            frames.append(r.render(camera="above"))
+            if plate_covers(frames[-1], cx, cy) > 0.5:
+                break
+        above, side = frames[-1], r.render(camera="side")
     for image in (above, side):
         assert_not_blank(image)
     assert np.abs(above.astype(int) - side.astype(int)).mean() > 10, "the two views are different pictures"
-    # the plate, seen from above, covers the tank's centre: most pixels of a small window there
-    # are plate red (a window, not one pixel: lavapipe's depth test lets a dot through at times)
-    window = above[cy - 4:cy + 5, cx - 4:cx + 5].astype(int)
-    plate_red = (window[..., 0] > 150) & (window[..., 1] < 80) & (window[..., 2] < 80)
-    assert plate_red.mean() > 0.5, "from above, the plate covers the tank's centre"
+    # the plate, seen from above, covers the tank's centre
+    assert plate_covers(above, cx, cy) > 0.5, f"from above, the plate covers the tank's centre ({len(frames)} frames)"
 
 
 def test_3d_pressure_slice_through_the_plate_centre():
