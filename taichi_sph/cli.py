@@ -125,10 +125,11 @@ def cmd_run(args) -> int:
 
 def cmd_report(args) -> int:
     from .io import read_run, to_json
-    from .report import probe_report
+    from .report import acoustic_line, acoustic_report, probe_report
 
     run_file = read_run(args.file)
     rows = probe_report(run_file, threshold_fraction=args.threshold)
+    acoustic = acoustic_report(run_file)
     plate_map = run_file.plate_map()
     if args.plate_map and (plate_map is None or len(plate_map.time) == 0):
         raise UsageError(f"--plate-map: {args.file} holds no plate map; run the scene with "
@@ -137,10 +138,10 @@ def cmd_report(args) -> int:
         from .plate_map import plot_plate_map
         plot_plate_map(plate_map, args.plate_map, title=f"{args.file}: bottom-face pressure")
     if args.json:
-        extra = {}
+        extra = {} if acoustic is None else dict(acoustic=acoustic)
         if plate_map is not None and len(plate_map.time):
             k = plate_map.at_peak()
-            extra = dict(plate_map=dict(maps=len(plate_map.time), peak_time=float(plate_map.time[k]),
+            extra.update(plate_map=dict(maps=len(plate_map.time), peak_time=float(plate_map.time[k]),
                                         peak_pa=float(plate_map.pressure[k].max())))
         print(to_json(dict(file=str(args.file), status=run_file.attrs.get("status"), probes=rows, **extra)))
         return 0
@@ -152,6 +153,8 @@ def cmd_report(args) -> int:
         print(f"{r['probe']:>10} {r['peak_pa'] / 1e5:11.4f} {r['peak_time']:11.6f} "
               f"{r['impulse_seed_pa_s']:20.3f} {r['impulse_integral_pa_s']:16.3f} "
               f"{impact:18.4f} {r.get('impact_peak_time', float('nan')):13.6f}")
+    if acoustic is not None:
+        print(acoustic_line(acoustic))
     if plate_map is not None and len(plate_map.time):
         print(plate_map.summary())
     if args.plate_map:

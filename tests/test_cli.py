@@ -61,8 +61,17 @@ def test_report_matches_the_probe_series(plate_run):
     assert rows["P2"]["peak_pa"] == pytest.approx(p2.max())
     assert rows["P2"]["peak_time"] == pytest.approx(t[np.argmax(p2)])
     assert 0 < rows["P2"]["impulse_seed_pa_s"] and 0 < rows["P2"]["impulse_integral_pa_s"]
+    # the acoustic check at the centre probe, from the same series
+    from taichi_sph import analysis
+
+    acoustic = json.loads(proc.stdout)["acoustic"]
+    check = analysis.acoustic_check(t, p2, 1000.0, 350.0, 4.0, 0.125)
+    assert acoustic["probe"] == "P2"
+    assert acoustic["ratio"] == pytest.approx(check.ratio) and acoustic["overshoot"] == pytest.approx(check.overshoot)
+    assert 0.8 < acoustic["ratio"] < 1.2
     text = taichi_sph("report", str(out)).stdout
     assert "P2" in text and "peak (bar)" in text
+    assert f"acoustic check at P2: mean {check.mean / 1e5:.3f} bar" in text and f"overshoot {check.overshoot:.3f}" in text
 
 
 def test_plate_map_is_stored_and_drawn(plate_run, tmp_path):
@@ -111,6 +120,7 @@ def test_plate_map_of_a_run_without_one_is_refused(tmp_path):
     taichi_sph("run", str(SCENES / "hydrostatic2d.toml"), "--set", "time.end=0.001", "--out", str(out), "--quiet")
     proc = taichi_sph("report", str(out), "--plate-map", str(tmp_path / "x.png"), check=False)
     assert proc.returncode == 2 and "holds no plate map" in proc.stderr and not (tmp_path / "x.png").exists()
+    assert "acoustic" not in json.loads(taichi_sph("report", str(out), "--json").stdout)  # no plate, no check
     proc = taichi_sph("render", str(out), "--plate-map", "--out", str(tmp_path / "m.mp4"), check=False)
     assert proc.returncode == 2 and "holds no plate map" in proc.stderr and not (tmp_path / "m.mp4").exists()
 
