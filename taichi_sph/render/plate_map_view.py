@@ -97,27 +97,19 @@ class PlateMapRenderer:
 
     @ti.func
     def sample(self, panel, sx, sy):
-        """Bilinear interpolation at map coordinates (sx, sy), clamped to the outer points."""
+        """Bilinear interpolation at map coordinates (sx, sy), clamped to the outer points
+        (along an axis of one point, both neighbours are that point)."""
         nx, ny = ti.static(self.shape)
         sx = ti.min(ti.max(sx, 0.0), nx - 1.0)
         sy = ti.min(ti.max(sy, 0.0), ny - 1.0)
-        i0 = 0
-        j0 = 0
-        if ti.static(nx > 1):
-            i0 = ti.min(ti.cast(ti.floor(sx), ti.i32), nx - 2)
-        if ti.static(ny > 1):
-            j0 = ti.min(ti.cast(ti.floor(sy), ti.i32), ny - 2)
+        i0 = ti.cast(ti.floor(sx), ti.i32)
+        j0 = ti.cast(ti.floor(sy), ti.i32)
+        i1 = ti.min(i0 + 1, nx - 1)
+        j1 = ti.min(j0 + 1, ny - 1)
         fx = sx - i0
         fy = sy - j0
-        v = self.values[panel, i0, j0]
-        if ti.static(nx > 1 and ny > 1):
-            v = ((1 - fx) * (1 - fy) * self.values[panel, i0, j0] + fx * (1 - fy) * self.values[panel, i0 + 1, j0]
-                 + (1 - fx) * fy * self.values[panel, i0, j0 + 1] + fx * fy * self.values[panel, i0 + 1, j0 + 1])
-        elif ti.static(nx > 1):
-            v = (1 - fx) * self.values[panel, i0, 0] + fx * self.values[panel, i0 + 1, 0]
-        elif ti.static(ny > 1):
-            v = (1 - fy) * self.values[panel, 0, j0] + fy * self.values[panel, 0, j0 + 1]
-        return v
+        return ((1 - fx) * (1 - fy) * self.values[panel, i0, j0] + fx * (1 - fy) * self.values[panel, i1, j0]
+                + (1 - fx) * fy * self.values[panel, i0, j1] + fx * fy * self.values[panel, i1, j1])
 
     @ti.kernel
     def paint(self, low: float, high: float):
@@ -191,7 +183,7 @@ def render_plate_map_file(h5path: str | Path, out: str | Path, fps: float = 25.0
     {"frames": n, "out": path, "stills": [paths], "peak": (time, Pa)}."""
     from .. import backend
     from ..io import read_run
-    from .movie import open_frames, still_path, write_png
+    from .movie import open_frames, scene_from_run, still_path, write_png
 
     h5path = Path(h5path)
     if not h5path.exists():
@@ -201,8 +193,6 @@ def render_plate_map_file(h5path: str | Path, out: str | Path, fps: float = 25.0
     if pm is None or len(pm.time) == 0:
         raise usage_error(f"render --plate-map {h5path}: the file holds no plate map "
                           "(set output.plate_map in the scene, e.g. --set output.plate_map=[25])")
-    from .movie import scene_from_run
-
     scene = scene_from_run(run_file)
     half = tuple(scene.plate_half_size[:-1])  # the horizontal axes of the bottom face
     running_peak = np.maximum.accumulate(pm.pressure, axis=0)
@@ -223,14 +213,14 @@ def render_plate_map_file(h5path: str | Path, out: str | Path, fps: float = 25.0
                           title) as renderer:
         sink = open_frames(out, fps, renderer.size)
         try:
-            todo = sorted(set(wanted) | {k_peak})
+            todo = sorted(wanted)  # the drawn maps (the peak's among them) and the stills' ones
             for n, k in enumerate(todo):
                 image = renderer.render(pm.pressure[k], running_peak[k], float(pm.time[k]))
                 if k in drawn:
                     sink.append(image)
                 for t in wanted.get(k, []):
-                    write_png(still_path(out, t), image)
                     written.append(still_path(out, t))
+                    write_png(written[-1], image)
                 if k == k_peak:
                     peak_png = (out.with_name(f"{out.stem}_peak.png") if out.suffix else out / "peak.png")
                     write_png(peak_png, image)
