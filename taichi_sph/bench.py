@@ -21,7 +21,7 @@ import numpy as np
 
 SCENE_DIR = Path(__file__).resolve().parents[1] / "scenes"
 BLOCK = 10  # steps per timed block
-PHASES = ("ghosts", "grid", "shepard", "rates", "probes", "integrate", "host", "output")
+PHASES = ("ghosts", "grid", "gather", "shepard", "rates", "probes", "integrate", "host", "output")
 
 
 @dataclass
@@ -43,6 +43,8 @@ class BenchResult:
     # BLOCK steps shows what the step costs undisturbed, beside the mean above
     fastest_block_step_s: float = 0.0
     fastest_block_particle_steps_per_s: float = 0.0
+    skin_over_dx: float = 0.0
+    steps_per_list_build: float = 0.0  # in the timed steps (both runs): how long the lists lasted
     phase_s: dict[str, float] = field(default_factory=dict)  # per step, seconds
     phase_total_s: float = 0.0  # sum of the phases, per step
     phased_step_s: float = 0.0  # wall time per step of the split run (phases + what glues them)
@@ -53,6 +55,7 @@ class BenchResult:
     def lines(self) -> list[str]:
         out = [f"case {self.case} on {self.arch} ({self.arch_started}), f{self.fp}, dx = {self.dx:g} m",
                f"  particles: {self.fluid} fluid, {self.ghosts} ghosts; {self.mean_neighbours:.1f} neighbours each",
+               f"  neighbour lists: skin {self.skin_over_dx:g} dx, rebuilt every {self.steps_per_list_build:.1f} steps",
                f"  compile {self.compile_s:.2f} s; {self.steps} steps in {self.wall_s:.3f} s: "
                f"{self.steps_per_s:.1f} steps/s, {self.particle_steps_per_s:.3g} particle-steps/s",
                f"  fastest block of {BLOCK} steps: {1e3 * self.fastest_block_step_s:.3f} ms per step, "
@@ -107,6 +110,7 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
     _step(sim, timer=lambda *_: None)
     ti.sync()
 
+    builds_before = sim.list_builds
     start = clock.perf_counter()
     fastest = np.inf
     block_start, in_block = start, 0
@@ -146,12 +150,15 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
     per_step = {k: v / steps for k, v in phase.items()}
     output = probe_copy / min(steps, sim.probes.chunk) + frame_copy / steps_per_frame
 
+    builds_in_timed_steps = sim.list_builds - builds_before
     counts = sim.counts()
     neighbours = sim.mean_neighbours()
-    field_bytes = sim.particles.memory_bytes() + sim.grid.memory_bytes()
+    field_bytes = sim.memory_bytes()
     return BenchResult(
         case=s.info.name if Path(case).suffix != ".toml" else str(case), arch=be.arch, arch_started=be.started,
         fp=be.fp, dx=s.resolution.dx, fluid=counts["fluid"], ghosts=counts["ghosts"],
+        skin_over_dx=s.resolution.skin_over_dx,
+        steps_per_list_build=2 * steps / max(builds_in_timed_steps, 1),
         mean_neighbours=neighbours, steps=steps, compile_s=compile_s, wall_s=wall, steps_per_s=steps / wall,
         particle_steps_per_s=counts["fluid"] * steps / wall, fastest_block_step_s=fastest,
         fastest_block_particle_steps_per_s=counts["fluid"] / fastest, phase_s={**per_step, "output": output},

@@ -7,7 +7,8 @@ Randles & Libersky (1996) mirror boundaries, as the seed uses them (its Fig. 4):
   2 V_wall,n - u_i,n, tangential velocity u_i,t (free slip), and the density and mass of i;
 * near a tank corner a particle also gets the ghost mirrored in both (in 3D, all three)
   faces: one ghost for every non-empty subset of the faces it is near;
-* ghosts are made afresh every step;
+* the ghost set is chosen when the neighbour lists are built and each ghost follows its
+  source every step; a ghost whose source has left its face's reach is parked (inactive);
 * nothing interacts across the plate: a ghost of plate face f is seen only from the fluid
   side of f, and any other pair is cut when the segment between the two crosses the plate.
 
@@ -17,7 +18,7 @@ The tank is open at the top: walls at x = 0, length (and y = 0, width in 3D), fl
 
 import taichi as ti
 
-from .particles import FLUID, PLATE_GHOST, TANK_GHOST, key_stride
+from .particles import FLUID, PARKED, PLATE_GHOST, TANK_GHOST, key_stride
 
 
 @ti.data_oriented
@@ -171,73 +172,113 @@ class Boundaries:
         return x, u, too_far
 
     # -- ghosts -----------------------------------------------------------------------------
+    # A ghost is a function of its source's state and its kind (a tank mirror mask, or a
+    # plate face): `make_ghosts` picks the kinds each source needs when the neighbour lists
+    # are built, with a margin for the motion until the next build; `refresh_ghosts` moves
+    # every ghost with its source each step and parks the ghosts the exact rule above does
+    # not want now (the source is farther than 2h from the face, or outside its extent).
     @ti.func
-    def emit(self, source, x, u, tag, kind):
+    def emit(self, source, tag, kind):
         k = ti.atomic_add(self.p.ghost_count[None], 1)
         if k < self.p.ghost_capacity:
             slot = self.p.n_fluid + k
-            self.p.position[slot] = x
-            self.p.velocity[slot] = u
             self.p.tag[slot] = tag
             self.p.source[slot] = source
             self.p.key[slot] = source * self.key_stride + kind
 
     @ti.func
-    def make_ghosts(self, plate_bottom, plate_speed):
-        """Fill the ghost slots for the current fluid state; plate_speed is downward (m/s)."""
+    def make_ghosts(self, plate_bottom, margin):
+        """Choose the ghost slots for the current fluid state: every kind a source may need
+        while it and the plate move less than `margin` (positions follow in refresh_ghosts)."""
         for _ in range(1):
             self.p.ghost_count[None] = 0
+        lo, hi = self.plate_box(plate_bottom)
         for i in range(self.p.n_fluid):
             if self.p.tag[i] == FLUID:
                 x = self.p.position[i]
-                u = self.p.velocity[i]
-                self.tank_ghosts(i, x, u)
+                near, _ = self.tank_faces_near(x, self.support + margin)
+                for mask in ti.static(range(1, 2 ** self.dim)):
+                    if self.mask_near(mask, near):
+                        self.emit(i, TANK_GHOST, mask)
                 if ti.static(self.has_plate):
-                    self.plate_ghosts(i, x, u, plate_bottom, plate_speed)
+                    for face in ti.static(range(2 * self.dim)):
+                        if self.facing_plate(face, x, lo, hi, margin):
+                            self.emit(i, PLATE_GHOST + face, 2 ** self.dim + face)
 
     @ti.func
-    def tank_ghosts(self, i, x, u):
-        near = ti.Vector.zero(ti.i32, self.dim)  # 1 when within 2h of the axis' low or high face
+    def refresh_ghosts(self, plate_bottom, plate_speed, park: ti.template()):
+        """Mirror every ghost's source in its face(s) now (plate_speed is downward, m/s); with
+        `park`, put the ghosts not wanted now at PARKED (the list build lists them all at
+        their mirror positions: they may be wanted before the next build)."""
+        lo, hi = self.plate_box(plate_bottom)
+        for k in range(ti.min(self.p.ghost_count[None], self.p.ghost_capacity)):
+            slot = self.p.n_fluid + k
+            i = self.p.source[slot]
+            kind = self.p.key[slot] - i * self.key_stride
+            x = self.p.position[i]
+            u = self.p.velocity[i]
+            g = x
+            v = u
+            wanted = True
+            near, wall = self.tank_faces_near(x, self.support)
+            for mask in ti.static(range(1, 2 ** self.dim)):
+                if kind == mask:
+                    wanted = self.mask_near(mask, near)
+                    for a in ti.static(range(self.dim)):
+                        if ti.static((mask >> a) & 1):
+                            g[a] = 2.0 * wall[a] - x[a]
+                            v[a] = -u[a]
+            if ti.static(self.has_plate):
+                for face in ti.static(range(2 * self.dim)):
+                    if kind == 2 ** self.dim + face:
+                        wanted = self.facing_plate(face, x, lo, hi, 0.0)
+                        a = ti.static(face // 2)
+                        plane = lo[a] if ti.static(face % 2 == 0) else hi[a]
+                        wall_velocity = -plate_speed if ti.static(a == self.dim - 1) else 0.0
+                        g[a] = 2.0 * plane - x[a]
+                        v[a] = 2.0 * wall_velocity - u[a]
+            if ti.static(park):
+                if not wanted:
+                    g = ti.Vector.zero(self.p.real, self.dim) + PARKED
+            self.p.position[slot] = g
+            self.p.velocity[slot] = v
+
+    @ti.func
+    def tank_faces_near(self, x, reach):
+        """Per axis: 1 when x is within `reach` of the axis' low or high face, and the
+        coordinate of the nearer face, in which x's ghosts mirror (the floor has no lid)."""
+        near = ti.Vector.zero(ti.i32, self.dim)
         wall = ti.Vector.zero(self.p.real, self.dim)
         for a in ti.static(range(self.dim)):
-            if x[a] < self.support:
+            if x[a] < reach:
                 near[a] = 1
-            if ti.static(a < self.dim - 1):  # the vertical axis has a floor and no lid
-                if self.walls[a] - x[a] < self.support:
+            if ti.static(a < self.dim - 1):
+                if self.walls[a] - x[a] < reach:
                     near[a] = 1
+                if x[a] > 0.5 * self.walls[a]:
                     wall[a] = self.walls[a]
-        for mask in ti.static(range(1, 2 ** self.dim)):
-            wanted = True
-            for a in ti.static(range(self.dim)):
-                if ti.static((mask >> a) & 1):
-                    if near[a] == 0:
-                        wanted = False
-            if wanted:
-                g = x
-                v = u
-                for a in ti.static(range(self.dim)):
-                    if ti.static((mask >> a) & 1):
-                        g[a] = 2.0 * wall[a] - x[a]
-                        v[a] = -u[a]
-                self.emit(i, g, v, TANK_GHOST, mask)
+        return near, wall
 
     @ti.func
-    def plate_ghosts(self, i, x, u, plate_bottom, plate_speed):
-        lo, hi = self.plate_box(plate_bottom)
-        for face in ti.static(range(2 * self.dim)):
-            a = ti.static(face // 2)
-            low_face = ti.static(face % 2 == 0)
-            plane = lo[a] if low_face else hi[a]
-            distance = plane - x[a] if low_face else x[a] - plane
-            within = distance > 0.0 and distance < self.support
-            for b in ti.static(range(self.dim)):
-                if ti.static(b != a):
-                    if x[b] < lo[b] or x[b] > hi[b]:
-                        within = False
-            if within:
-                g = x
-                v = u
-                g[a] = 2.0 * plane - x[a]
-                wall_velocity = -plate_speed if ti.static(a == self.dim - 1) else 0.0
-                v[a] = 2.0 * wall_velocity - u[a]
-                self.emit(i, g, v, PLATE_GHOST + face, 2 ** self.dim + face)
+    def mask_near(self, mask: ti.template(), near):
+        """Is x near every face in `mask` (one bit per axis)?"""
+        wanted = True
+        for a in ti.static(range(self.dim)):
+            if ti.static((mask >> a) & 1):
+                if near[a] == 0:
+                    wanted = False
+        return wanted
+
+    @ti.func
+    def facing_plate(self, face: ti.template(), x, lo, hi, margin):
+        """Is x on the fluid side of plate face `face`, within 2h of it and inside its
+        extent, all widened by `margin`?"""
+        a = ti.static(face // 2)
+        plane = lo[a] if ti.static(face % 2 == 0) else hi[a]
+        distance = plane - x[a] if ti.static(face % 2 == 0) else x[a] - plane
+        within = distance > -margin and distance < self.support + margin
+        for b in ti.static(range(self.dim)):
+            if ti.static(b != a):
+                if x[b] < lo[b] - margin or x[b] > hi[b] + margin:
+                    within = False
+        return within

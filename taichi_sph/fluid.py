@@ -1,7 +1,8 @@
 """WCSPH fluid: Tait equation of state, continuity, momentum with Morris viscosity, the
 Shepard filter and the Shepard-normalised interpolation used by probes and the renderer.
 
-Equations (DESIGN.md section 1; sums over fluid and ghost neighbours j visible from i):
+Equations (DESIGN.md section 1; sums over fluid and ghost neighbours j visible from i, read
+from the neighbour lists, grid.NeighbourLists):
 
     p = c0^2 rho0 / gamma ((rho / rho0)^gamma - 1)                                 (Tait)
     d rho_i / dt = sum_j m u_ij . grad_i W_ij                                         (continuity)
@@ -38,9 +39,10 @@ from .particles import FLUID, PLATE_GHOST, RETIRED
 
 @ti.data_oriented
 class FluidModel:
-    def __init__(self, scene, particles, grid, boundaries):
+    def __init__(self, scene, particles, grid, lists, boundaries):
         self.p = particles
-        self.grid = grid
+        self.grid = grid  # point queries (probes, renderer)
+        self.lists = lists  # particle pairs
         self.bnd = boundaries
         self.dim = scene.dim
         f = scene.fluid
@@ -140,34 +142,31 @@ class FluidModel:
                 drho = 0.0
                 density_diffusion = 0.0
                 acc = ti.Vector.zero(self.p.real, self.dim)
-                base = self.grid.cell_coord(xi)
-                for group in range(self.grid.row_groups):
-                    for r in ti.static(range(self.grid.rows_unrolled)):
-                        span = self.grid.row_range(base, group * self.grid.rows_unrolled + r)
-                        for j in range(span[0], span[1]):
-                            x_ij = xi - self.p.position_s[j]
-                            r2 = x_ij.dot(x_ij)
-                            if r2 < self.support2 and j != k:
-                                seen = True
-                                if ti.static(self.has_plate):
-                                    seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j],
-                                                                 lo, hi)
-                                if seen:
-                                    f = wendland_f(ti.sqrt(r2) / self.h, self.a_d, self.h)  # grad W = f x_ij
-                                    u_ij = ui - self.p.velocity_s[j]
-                                    inv_rho_j = self.p.inv_density_s[j]
-                                    drho += f * u_ij.dot(x_ij)
-                                    if ti.static(self.diffusion > 0):
-                                        density_diffusion -= (self.p.density_s[j] - self.p.density_s[k]) * f * inv_rho_j
-                                    acc -= ((p_i + self.p.pressure_s[j]) * inv_rho_i * inv_rho_j * f) * x_ij
-                                    if ti.static(self.viscous):  # mu_i + mu_j = nu (rho_i + rho_j)
-                                        acc += (self.nu * (inv_rho_i + inv_rho_j) * f * r2 / (r2 + self.eta2)) * u_ij
-                                    if ti.static(self.alpha > 0):
-                                        approach = u_ij.dot(x_ij)
-                                        if approach < 0.0:
-                                            mu = self.h * approach / (r2 + self.eta2)
-                                            rho_bar = 0.5 * (self.p.density_s[k] + self.p.density_s[j])
-                                            acc += (self.alpha * self.c0 * mu / rho_bar * f) * x_ij
+                row = k * self.lists.width
+                for m in range(self.lists.count[k]):
+                    j = self.lists.index[row + m]
+                    x_ij = xi - self.p.position_s[j]
+                    r2 = x_ij.dot(x_ij)
+                    if r2 < self.support2:
+                        seen = True
+                        if ti.static(self.has_plate):
+                            seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j], lo, hi)
+                        if seen:
+                            f = wendland_f(ti.sqrt(r2) / self.h, self.a_d, self.h)  # grad W = f x_ij
+                            u_ij = ui - self.p.velocity_s[j]
+                            inv_rho_j = self.p.inv_density_s[j]
+                            drho += f * u_ij.dot(x_ij)
+                            if ti.static(self.diffusion > 0):
+                                density_diffusion -= (self.p.density_s[j] - self.p.density_s[k]) * f * inv_rho_j
+                            acc -= ((p_i + self.p.pressure_s[j]) * inv_rho_i * inv_rho_j * f) * x_ij
+                            if ti.static(self.viscous):  # mu_i + mu_j = nu (rho_i + rho_j)
+                                acc += (self.nu * (inv_rho_i + inv_rho_j) * f * r2 / (r2 + self.eta2)) * u_ij
+                            if ti.static(self.alpha > 0):
+                                approach = u_ij.dot(x_ij)
+                                if approach < 0.0:
+                                    mu = self.h * approach / (r2 + self.eta2)
+                                    rho_bar = 0.5 * (self.p.density_s[k] + self.p.density_s[j])
+                                    acc += (self.alpha * self.c0 * mu / rho_bar * f) * x_ij
                 acc = acc * self.mass + g
                 i = self.grid.sorted_id[k]
                 if ti.static(self.diffusion > 0):
@@ -190,22 +189,19 @@ class FluidModel:
                     near = self.bnd.near_plate(xi, lo, hi)
                 kernel_sum = w0
                 volume_sum = w0 * self.p.inv_density_s[k]
-                base = self.grid.cell_coord(xi)
-                for group in range(self.grid.row_groups):
-                    for r in ti.static(range(self.grid.rows_unrolled)):
-                        span = self.grid.row_range(base, group * self.grid.rows_unrolled + r)
-                        for j in range(span[0], span[1]):
-                            x_ij = xi - self.p.position_s[j]
-                            r2 = x_ij.dot(x_ij)
-                            if r2 < self.support2 and j != k:
-                                seen = True
-                                if ti.static(self.has_plate):
-                                    seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j],
-                                                                 lo, hi)
-                                if seen:
-                                    w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
-                                    kernel_sum += w
-                                    volume_sum += w * self.p.inv_density_s[j]
+                row = k * self.lists.width
+                for m in range(self.lists.count[k]):
+                    j = self.lists.index[row + m]
+                    x_ij = xi - self.p.position_s[j]
+                    r2 = x_ij.dot(x_ij)
+                    if r2 < self.support2:
+                        seen = True
+                        if ti.static(self.has_plate):
+                            seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j], lo, hi)
+                        if seen:
+                            w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
+                            kernel_sum += w
+                            volume_sum += w * self.p.inv_density_s[j]
                 rho = kernel_sum / volume_sum
                 if ti.static(self.pressure_floor):
                     rho = ti.max(rho, self.min_density)
@@ -223,19 +219,16 @@ class FluidModel:
                 if ti.static(self.has_plate):
                     near = self.bnd.near_plate(xi, lo, hi)
                 count = 0
-                base = self.grid.cell_coord(xi)
-                for group in range(self.grid.row_groups):
-                    for r in ti.static(range(self.grid.rows_unrolled)):
-                        span = self.grid.row_range(base, group * self.grid.rows_unrolled + r)
-                        for j in range(span[0], span[1]):
-                            x_ij = xi - self.p.position_s[j]
-                            if x_ij.dot(x_ij) < self.support2 and j != k:
-                                seen = True
-                                if ti.static(self.has_plate):
-                                    seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j],
-                                                                 lo, hi)
-                                if seen:
-                                    count += 1
+                row = k * self.lists.width
+                for m in range(self.lists.count[k]):
+                    j = self.lists.index[row + m]
+                    x_ij = xi - self.p.position_s[j]
+                    if x_ij.dot(x_ij) < self.support2:
+                        seen = True
+                        if ti.static(self.has_plate):
+                            seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j], lo, hi)
+                        if seen:
+                            count += 1
                 total += count
         return total
 

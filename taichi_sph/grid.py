@@ -149,3 +149,59 @@ class NeighbourGrid:
             start = self.cell_start[self.linear(first)]
             end = self.cell_start[self.linear(last) + 1]
         return ti.Vector([start, end])
+
+
+@ti.data_oriented
+class NeighbourLists:
+    """Verlet neighbour lists (Verlet 1967; in SPH e.g. Dominguez et al. 2011): for every
+    fluid slot of the sorted order, the slots within `radius` = 2h + skin, found once with the
+    cell grid and kept while no pair can have closed the skin.
+
+    A pair's distance changes by at most the sum of the two particles' displacements, so the
+    lists stay complete while twice the largest displacement since the build is below the
+    skin (the solver also counts the plate's, which moves the ghosts it mirrors). Between
+    builds the pair loops read `width` slots per particle, each row contiguous, and keep only
+    the pairs within 2h: the wasted candidates drop from about half of the grid's cells to
+    the skin's thin shell, and the grid, the sort and the ghost set are not redone each step.
+    """
+
+    def __init__(self, grid: NeighbourGrid, radius: float, dx: float, capacity: int):
+        self.grid = grid
+        self.dim = grid.dim
+        self.radius2 = float(radius) ** 2
+        # twice the neighbours of the lattice within the radius: room for compression and
+        # for clumping in thin jets; a fuller list stops the run (overflow)
+        ball = math.pi * (radius / dx) ** 2 if self.dim == 2 else 4.0 / 3.0 * math.pi * (radius / dx) ** 3
+        self.width = int(2 * ball) + 8
+        self.capacity = capacity
+        self.count = ti.field(ti.i32, capacity)
+        self.index = ti.field(ti.i32, capacity * self.width)  # row k: slots width k .. width (k+1)
+        self.overflow = ti.field(ti.i32, ())  # the largest list wanted when it exceeds width, else 0
+
+    def memory_bytes(self) -> int:
+        return 4 * self.capacity * (self.width + 1)
+
+    @ti.func
+    def build(self, positions: ti.template(), tags: ti.template(), listed_tag: ti.template(), n):
+        """Lists for the slots [0, n) whose tag is `listed_tag`, from sorted-order positions."""
+        for _ in range(1):
+            self.overflow[None] = 0
+        for k in range(n):
+            count = 0
+            if tags[k] == listed_tag:
+                xi = positions[k]
+                base = self.grid.cell_coord(xi)
+                row = k * self.width
+                for group in range(self.grid.row_groups):
+                    for r in ti.static(range(self.grid.rows_unrolled)):
+                        span = self.grid.row_range(base, group * self.grid.rows_unrolled + r)
+                        for j in range(span[0], span[1]):
+                            x_ij = xi - positions[j]
+                            if x_ij.dot(x_ij) < self.radius2 and j != k:
+                                if count < self.width:
+                                    self.index[row + count] = j
+                                count += 1
+                if count > self.width:
+                    ti.atomic_max(self.overflow[None], count)
+                    count = self.width
+            self.count[k] = count

@@ -2,12 +2,14 @@
 
 Two orders live side by side:
 
-* the *slot* order: fluid particles in slots [0, n_fluid), ghosts made afresh each step in
-  slots [n_fluid, n_fluid + n_ghost). Fluid state (position, velocity, density) persists here.
-* the *sorted* order, rebuilt each step by the neighbour grid: every particle's attributes
-  gathered cell by cell (suffix `_s`), so the pair loop reads neighbours that sit together
-  in memory. Pressure exists only in this order: it is a function of density (Tait), so it
-  is computed once per step at the gather and never stored in slot order.
+* the *slot* order: fluid particles in slots [0, n_fluid), ghosts in slots
+  [n_fluid, n_fluid + n_ghost), chosen at each neighbour-list build and moved with their
+  sources every step. Fluid state (position, velocity, density) persists here.
+* the *sorted* order, fixed by the neighbour grid at each list build: every particle's
+  attributes gathered cell by cell each step (suffix `_s`), so the pair loop reads
+  neighbours that sit together in memory. Pressure exists only in this order: it is a
+  function of density (Tait), so it is computed once per step at the gather and never
+  stored in slot order. Ghosts not wanted until the next build sit at PARKED.
 
 Tags say what a slot holds: fluid, a retired fluid particle (left the domain), a ghost of
 the tank, or a ghost of plate face f (PLATE_GHOST + f, faces numbered 2*axis + side).
@@ -22,6 +24,7 @@ FLUID = 0
 RETIRED = -1
 TANK_GHOST = 1
 PLATE_GHOST = 2
+PARKED = 1.0e6  # m: a ghost parked here (not wanted now) fails every distance test
 
 
 def key_stride(dim: int) -> int:

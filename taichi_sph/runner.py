@@ -185,6 +185,8 @@ def load_checkpoint(sim: Simulation, path: Path) -> None:
         if "checkpoint" not in f:
             raise RuntimeError(f"--resume {path}: the file holds no checkpoint")
         g = f["checkpoint"]
-        previous = {k: g[k][...] for k in ("velocity_prev", "density_prev") if k in g}  # Verlet's state n-1
+        # Verlet's state n-1, and the state the neighbour lists were built from
+        previous = {k: g[k][...] for k in ("velocity_prev", "density_prev", "position_at_build", "bottom_at_build")
+                    if k in g}
         sim.set_state(g["position"][...], g["velocity"][...], g["density"][...], g["tag"][...],
                       time=float(g.attrs["time"]), step=int(g.attrs["step"]), **previous)

@@ -7,7 +7,7 @@ expected. `--set section.key=value` overrides go through the same checks.
 
     [scene]       name, dim (2 or 3), description
     [tank]        length (x), width (y, 3D only), water_depth, height (top of the domain)
-    [resolution]  dx, h_over_dx
+    [resolution]  dx, h_over_dx, skin_over_dx
     [fluid]       rho0, c0 (m/s, or "brennen"), aeration, gamma, viscosity, gravity, ...
     [plate]       optional: width, depth (3D), thickness, centre, gap, velocity, velocity_table
     [time]        end, cfl, shepard_every, scheme, verlet_euler_every
@@ -72,6 +72,9 @@ class Tank:
 class Resolution:
     dx: float = key(doc="initial particle spacing (m)", gt=0)
     h_over_dx: float = key(1.3, doc="smoothing length over particle spacing", ge=1.0, le=2.5)
+    skin_over_dx: float = key(0.3, doc="neighbour-list skin over particle spacing: lists hold the pairs within "
+                                       "2h + skin and are rebuilt when particles (or the plate) have moved far "
+                                       "enough to use it up (0: rebuilt every step)", ge=0.0, le=2.0)
 
 
 @dataclass(frozen=True)
@@ -204,6 +207,11 @@ class Scene:
     def h(self) -> float:
         """Smoothing length; the Wendland kernel's support radius is 2h."""
         return self.resolution.h_over_dx * self.resolution.dx
+
+    @property
+    def skin(self) -> float:
+        """Neighbour-list skin (m): lists reach 2h + skin."""
+        return self.resolution.skin_over_dx * self.resolution.dx
 
     @property
     def c0(self) -> float:

@@ -2,8 +2,19 @@
 
 A step, all on the device in one kernel launch (no Python between the passes):
 
-    ghosts -> neighbour grid -> gather -> [Shepard filter, every N steps] -> rates
-           -> probes -> time step -> integrate (+ blow-up checks)
+    move ghosts -> gather -> [Shepard filter, every N steps] -> rates
+                -> probes -> time step -> integrate (+ blow-up checks, + how far particles moved)
+
+preceded, when the neighbour lists are due, by a second launch that rebuilds them:
+
+    choose ghosts -> neighbour grid (cell sort) -> gather -> lists of the pairs within 2h + skin
+
+The lists are due when 2 (largest particle displacement + plate displacement since the
+build) reaches the skin (grid.NeighbourLists), when a particle has retired, or after a
+state was loaded without the build it was stepped with. The build is a function of the
+state it was made from, so a checkpoint carries that state (`position_at_build`, the
+plate's height then) and a resumed run rebuilds the very same lists: runs on cpu still
+resume to the bit.
 
 Time stepping is the seed's Euler scheme, with a^n and (d rho/dt)^n from state n:
 
@@ -35,12 +46,12 @@ import taichi as ti
 from . import backend
 from .boundary import Boundaries
 from .fluid import FluidModel
-from .grid import NeighbourGrid
+from .grid import NeighbourGrid, NeighbourLists
 from .particles import FLUID, RETIRED, Particles, key_stride
 from .probes import ProbeSet
 
 # health codes, in the order the checks run
-OK, NOT_FINITE, DENSITY, THROUGH_WALL, INSIDE_PLATE, DT_COLLAPSE, GHOST_OVERFLOW = range(7)
+OK, NOT_FINITE, DENSITY, THROUGH_WALL, INSIDE_PLATE, DT_COLLAPSE, GHOST_OVERFLOW, LIST_OVERFLOW = range(8)
 PROBLEMS = {
     NOT_FINITE: "a position, velocity or density is not finite (NaN or infinite)",
     DENSITY: "the density left the allowed band |rho/rho0 - 1| <= limits.max_density_deviation",
@@ -48,6 +59,8 @@ PROBLEMS = {
     INSIDE_PLATE: "a particle entered the plate",
     DT_COLLAPSE: "the time step collapsed below limits.min_dt",
     GHOST_OVERFLOW: "more ghost particles were needed than were allocated",
+    LIST_OVERFLOW: "a particle had more neighbours within 2h + skin than its neighbour list holds "
+                   "(particles clumped)",
 }
 
 
@@ -105,17 +118,29 @@ class Simulation:
         cap = ghost_capacity if ghost_capacity is not None else ghost_capacity_for(scene)
         self.particles = Particles(scene.dim, scene.n_fluid, cap, self.real)
         support = 2.0 * scene.h
+        self.skin = scene.skin
         lower = (-support,) * scene.dim
         upper = tuple(e + support for e in scene.tank_extent) + (scene.tank.height + support,)
-        self.grid = NeighbourGrid(lower, upper, support, self.particles.capacity, reach=grid_reach)
+        # cells span the lists' reach, so point queries (probes, the renderer) between builds
+        # still find every particle within 2h among the cells binned at the build
+        self.grid = NeighbourGrid(lower, upper, support + self.skin, self.particles.capacity, reach=grid_reach)
+        self.lists = NeighbourLists(self.grid, support + self.skin, scene.resolution.dx, self.particles.capacity)
         self.boundaries = Boundaries(scene, self.particles)
-        self.fluid = FluidModel(scene, self.particles, self.grid, self.boundaries)
+        self.fluid = FluidModel(scene, self.particles, self.grid, self.lists, self.boundaries)
         self.probes = ProbeSet.named(scene, self.fluid)
 
         self.max_speed2 = ti.field(self.real, ())
         self.max_accel2 = ti.field(self.real, ())
         self.dt_field = ti.field(self.real, ())
-        self.health = ti.field(ti.i32, 4)  # code, particle, flags raised, unused
+        self.health = ti.field(ti.i32, 4)  # code, particle, flags raised, a particle retired
+        # the neighbour lists' build: fluid positions and plate height then, and since then
+        # the largest squared displacement of a fluid particle (from each step's integrate)
+        self.position_at_build = ti.Vector.field(scene.dim, self.real, self.particles.n_fluid)
+        self.max_drift2 = ti.field(self.real, ())
+        self.bottom_at_build = 0.0
+        self.drift = 0.0
+        self.lists_valid = False
+        self.list_builds = 0  # since the last reset / set_state
 
         self.verlet = scene.time.scheme == "verlet"
         self.verlet_euler_every = scene.time.verlet_euler_every
@@ -152,9 +177,42 @@ class Simulation:
         self.set_state(pos, np.zeros_like(pos), rho, np.full(len(pos), FLUID, dtype=np.int32), time=0.0, step=0)
 
     def set_state(self, position, velocity, density, tag, time: float, step: int,
-                  velocity_prev=None, density_prev=None) -> None:
+                  velocity_prev=None, density_prev=None, position_at_build=None, bottom_at_build=None) -> None:
         """Load a fluid state; the Verlet scheme's state n-1 defaults to state n (its next step
-        is then an Euler step whatever the step number)."""
+        is then an Euler step whatever the step number). With the neighbour lists' build state
+        (from `state()`), the lists are rebuilt as they were; without it, at the next step."""
+        self._load(position if position_at_build is None else position_at_build, velocity, density, tag)
+        if position_at_build is not None:  # the lists as they were built, then the state now
+            self.bottom_at_build = float(bottom_at_build)
+            self._build_lists(*self._plate_motion_at(self.bottom_at_build))
+            self._move_fluid(np.asarray(position, dtype=self.np_real))
+        self.lists_valid = position_at_build is not None
+        if self.lists_valid:
+            self._measure_drift()
+            self.drift = math.sqrt(float(self.max_drift2[None]))
+        self.list_builds = 0
+        self.health.from_numpy(np.zeros(4, dtype=np.int32))
+        self.time = float(time)
+        self.step_count = int(step)
+        self.restart_verlet = velocity_prev is None
+        if self.verlet:
+            self.velocity_prev.from_numpy(np.asarray(velocity if velocity_prev is None else velocity_prev,
+                                                     dtype=self.np_real))
+            self.density_prev.from_numpy(np.asarray(density if density_prev is None else density_prev,
+                                                    dtype=self.np_real))
+        self.probe_rows = 0
+        self.probe_times = []
+        self.probe_steps = []
+        self._maps = []
+
+    @ti.kernel
+    def _move_fluid(self, position: ti.types.ndarray()):
+        """Fluid positions from an (n_fluid, dim) array; the ghost slots are left as they are."""
+        for i in range(self.particles.n_fluid):
+            for a in ti.static(range(self.dim)):
+                self.particles.position[i][a] = position[i, a]
+
+    def _load(self, position, velocity, density, tag) -> None:
         p = self.particles
         n, cap = p.n_fluid, p.capacity
         full = np.zeros((cap, self.dim), dtype=self.np_real)
@@ -171,19 +229,6 @@ class Simulation:
         p.source.from_numpy(ids)
         p.key.from_numpy(ids * key_stride(self.dim))
         p.retired_count[None] = int(np.sum(np.asarray(tag) == RETIRED))
-        self.health.from_numpy(np.zeros(4, dtype=np.int32))
-        self.time = float(time)
-        self.step_count = int(step)
-        self.restart_verlet = velocity_prev is None
-        if self.verlet:
-            self.velocity_prev.from_numpy(np.asarray(velocity if velocity_prev is None else velocity_prev,
-                                                     dtype=self.np_real))
-            self.density_prev.from_numpy(np.asarray(density if density_prev is None else density_prev,
-                                                    dtype=self.np_real))
-        self.probe_rows = 0
-        self.probe_times = []
-        self.probe_steps = []
-        self._maps = []
 
     def state(self) -> dict[str, np.ndarray]:
         """Fluid state in slot order (what a checkpoint must hold to resume bit for bit)."""
@@ -193,6 +238,9 @@ class Simulation:
                      density=p.density.to_numpy(), tag=p.tag.to_numpy()[:n])
         if self.verlet and not self.restart_verlet:
             state.update(velocity_prev=self.velocity_prev.to_numpy(), density_prev=self.density_prev.to_numpy())
+        if self.lists_valid:
+            state.update(position_at_build=self.position_at_build.to_numpy(),
+                         bottom_at_build=np.array(self.bottom_at_build))
         return state
 
     def frame(self) -> dict[str, np.ndarray]:
@@ -264,17 +312,47 @@ class Simulation:
                     if x[self.dim - 1] > self.domain_top:  # splash out of the domain: retire it
                         p.tag[i] = RETIRED
                         ti.atomic_add(p.retired_count[None], 1)
+                        self.health[3] = 1  # the lists still hold it: rebuild them
+                moved = x - self.position_at_build[i]
+                ti.atomic_max(self.max_drift2[None], moved.dot(moved))
                 p.velocity[i] = u1
                 p.position[i] = x
                 p.density[i] = rho
 
     @ti.func
     def prepare(self, plate_bottom, plate_speed, plate_accel):
-        """Ghosts, grid and gather for the current state (shared by the step and the renderer)."""
-        self.boundaries.make_ghosts(plate_bottom, plate_speed)
-        self.grid.build(self.particles.position, self.particles.tag, RETIRED, self.particles.key,
-                        self.particles.n_total())
+        """Ghosts moved to the current state and every slot gathered into the sorted order
+        (shared by the step and the renderer); the lists must be valid."""
+        self.boundaries.refresh_ghosts(plate_bottom, plate_speed, True)
         self.fluid.gather(plate_accel)
+
+    @ti.func
+    def measure_drift(self):
+        for _ in range(1):
+            self.max_drift2[None] = 0.0
+        for i in range(self.particles.n_fluid):
+            if self.particles.tag[i] == FLUID:
+                moved = self.particles.position[i] - self.position_at_build[i]
+                ti.atomic_max(self.max_drift2[None], moved.dot(moved))
+
+    @ti.kernel
+    def _measure_drift(self):
+        self.measure_drift()
+
+    @ti.kernel
+    def _build_lists(self, plate_bottom: float, plate_speed: float, plate_accel: float):
+        """The ghost set, the cell sort and the neighbour lists for the current state."""
+        p = self.particles
+        self.boundaries.make_ghosts(plate_bottom, 0.5 * self.skin)
+        self.boundaries.refresh_ghosts(plate_bottom, plate_speed, False)
+        self.grid.build(p.position, p.tag, RETIRED, p.key, p.n_total())
+        self.fluid.gather(plate_accel)
+        self.lists.build(p.position_s, p.tag_s, FLUID, p.n_total())
+        for i in range(p.n_fluid):
+            self.position_at_build[i] = p.position[i]
+        for _ in range(1):
+            self.max_drift2[None] = 0.0
+            self.health[3] = 0
 
     @ti.kernel
     def _step(self, plate_bottom: float, plate_speed: float, plate_accel: float, probe_row: ti.i32,
@@ -282,6 +360,7 @@ class Simulation:
         for _ in range(1):
             self.max_speed2[None] = 0.0
             self.max_accel2[None] = 0.0
+            self.max_drift2[None] = 0.0
         self.prepare(plate_bottom, plate_speed, plate_accel)
         if ti.static(shepard):
             self.fluid.shepard(plate_bottom)
@@ -302,12 +381,11 @@ class Simulation:
         for _ in range(1):
             self.max_speed2[None] = 0.0
             self.max_accel2[None] = 0.0
-        self.boundaries.make_ghosts(plate_bottom, plate_speed)
+            self.max_drift2[None] = 0.0
+        self.boundaries.refresh_ghosts(plate_bottom, plate_speed, True)
 
     @ti.kernel
-    def _phase_grid(self, plate_accel: float):
-        self.grid.build(self.particles.position, self.particles.tag, RETIRED, self.particles.key,
-                        self.particles.n_total())
+    def _phase_gather(self, plate_accel: float):
         self.fluid.gather(plate_accel)
 
     @ti.kernel
@@ -338,7 +416,7 @@ class Simulation:
             timer(name, time.perf_counter() - start)
 
         timed("ghosts", self._phase_ghosts, bottom, speed)
-        timed("grid", self._phase_grid, accel)
+        timed("gather", self._phase_gather, accel)
         if shepard:
             timed("shepard", self._phase_shepard, bottom, accel)
         timed("rates", self._phase_rates, bottom)
@@ -366,8 +444,36 @@ class Simulation:
             accel = (s.plate_velocity(t + eps) - s.plate_velocity(max(t - eps, 0.0))) / (t + eps - max(t - eps, 0.0))
         return s.plate_bottom(t), s.plate_velocity(t), accel
 
+    def _plate_motion_at(self, bottom: float) -> tuple[float, float, float]:
+        """Plate motion for a list build at plate height `bottom` (the build uses only the height)."""
+        return bottom, 0.0, 0.0
+
+    def lists_due(self, plate_bottom: float) -> bool:
+        """Could a pair within 2h be missing from the lists now? (see NeighbourLists)"""
+        return not self.lists_valid or 2.0 * (self.drift + abs(plate_bottom - self.bottom_at_build)) >= self.skin
+
+    def ensure_lists(self, timer=None) -> None:
+        """Rebuild the neighbour lists (ghost set, cell sort) if they are due for this state."""
+        bottom, speed, accel = self.plate_motion(self.time)
+        if not self.lists_due(bottom):
+            return
+        start = time.perf_counter()
+        self._build_lists(bottom, speed, accel)
+        if timer is not None:
+            ti.sync()
+            timer("grid", time.perf_counter() - start)
+        overflow = int(self.lists.overflow[None])
+        if overflow:
+            raise BlowUp(LIST_OVERFLOW, self.step_count, self.time, -1, None,
+                         f" ({overflow} needed, {self.lists.width} held)")
+        self.bottom_at_build = bottom
+        self.drift = 0.0
+        self.lists_valid = True
+        self.list_builds += 1
+
     def prepare_sorted(self) -> None:
-        """Rebuild ghosts, grid and sorted arrays for the current state (renderer, probes)."""
+        """Ghosts and sorted arrays for the current state (renderer, probes, count of pairs)."""
+        self.ensure_lists()
         self._prepare(*self.plate_motion(self.time))
 
     def step(self, timer=None) -> StepInfo:
@@ -378,6 +484,7 @@ class Simulation:
         shepard = self.shepard_every > 0 and self.step_count > 0 and self.step_count % self.shepard_every == 0
         if self.probe_rows == self.probes.chunk:
             raise RuntimeError("probe buffer full: call take_probe_rows() every `chunk` steps")
+        self.ensure_lists(timer)
         bottom, speed, accel = self.plate_motion(self.time)
         euler_step = int(self.restart_verlet or self.step_count % self.verlet_euler_every == 0)
         if timer is None:
@@ -391,6 +498,9 @@ class Simulation:
         read_start = time.perf_counter()
         health = self.health.to_numpy()
         dt = float(self.dt_field[None])
+        self.drift = math.sqrt(float(self.max_drift2[None]))
+        if health[3]:
+            self.lists_valid = False
         if timer is not None:
             timer("host", time.perf_counter() - read_start)
         if health[2]:
@@ -430,6 +540,12 @@ class Simulation:
             return np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, *self.map_shape))
         return (np.array([m[0] for m in maps]), np.array([m[1] for m in maps], dtype=np.int64),
                 np.stack([m[2] for m in maps]))
+
+    def memory_bytes(self) -> int:
+        """Bytes of the fields this simulation allocated on the device."""
+        real = 4 if self.real == ti.f32 else 8
+        return (self.particles.memory_bytes() + self.grid.memory_bytes() + self.lists.memory_bytes()
+                + real * self.dim * self.particles.n_fluid)  # position_at_build
 
     def counts(self) -> dict[str, int]:
         return dict(fluid=self.particles.n_fluid, ghosts=int(self.particles.ghost_count[None]),

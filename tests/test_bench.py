@@ -10,6 +10,7 @@ from conftest import ROOT
 
 FIELDS = ("case", "arch", "fp", "dx", "fluid", "ghosts", "mean_neighbours", "steps", "compile_s", "wall_s",
           "steps_per_s", "particle_steps_per_s", "fastest_block_step_s", "fastest_block_particle_steps_per_s",
+          "skin_over_dx", "steps_per_list_build",
           "phase_s", "phase_total_s", "phased_step_s",
           "host_peak_rss_mb", "device_field_mb", "device_bytes_per_particle")
 
@@ -31,7 +32,9 @@ def test_bench_json_has_every_field_and_phases_add_up():
         result["fluid"] / result["fastest_block_step_s"])
     # 2D, h = 1.3 dx: about pi (2.6)^2 = 21 neighbours in the bulk, fewer at the surface
     assert 12 < result["mean_neighbours"] < 24
-    for phase in ("ghosts", "grid", "rates", "probes", "integrate", "host", "output"):
+    # the lists outlast a step (the default skin) and no more than the timed steps
+    assert result["skin_over_dx"] > 0 and 1 < result["steps_per_list_build"] <= 2 * 30
+    for phase in ("ghosts", "grid", "gather", "rates", "probes", "integrate", "host", "output"):
         assert result["phase_s"][phase] >= 0, phase
     assert result["phase_s"]["rates"] > 0
     # the phases account for the split run's wall time: nothing large goes unmeasured
