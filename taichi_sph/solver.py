@@ -184,7 +184,7 @@ class Simulation:
         self._load(position if position_at_build is None else position_at_build, velocity, density, tag)
         if position_at_build is not None:  # the lists as they were built, then the state now
             self.bottom_at_build = float(bottom_at_build)
-            self._build_lists(*self._plate_motion_at(self.bottom_at_build))
+            self._build_lists(self.bottom_at_build, 0.0, 0.0)  # the lists depend on the plate's height only
             self._move_fluid(np.asarray(position, dtype=self.np_real))
         self.lists_valid = position_at_build is not None
         if self.lists_valid:
@@ -326,18 +326,15 @@ class Simulation:
         self.boundaries.refresh_ghosts(plate_bottom, plate_speed, True)
         self.fluid.gather(plate_accel)
 
-    @ti.func
-    def measure_drift(self):
+    @ti.kernel
+    def _measure_drift(self):
+        """max_drift2 for the loaded state, as integrate computes it after a step."""
         for _ in range(1):
             self.max_drift2[None] = 0.0
         for i in range(self.particles.n_fluid):
             if self.particles.tag[i] == FLUID:
                 moved = self.particles.position[i] - self.position_at_build[i]
                 ti.atomic_max(self.max_drift2[None], moved.dot(moved))
-
-    @ti.kernel
-    def _measure_drift(self):
-        self.measure_drift()
 
     @ti.kernel
     def _build_lists(self, plate_bottom: float, plate_speed: float, plate_accel: float):
@@ -443,10 +440,6 @@ class Simulation:
             eps = 1e-7
             accel = (s.plate_velocity(t + eps) - s.plate_velocity(max(t - eps, 0.0))) / (t + eps - max(t - eps, 0.0))
         return s.plate_bottom(t), s.plate_velocity(t), accel
-
-    def _plate_motion_at(self, bottom: float) -> tuple[float, float, float]:
-        """Plate motion for a list build at plate height `bottom` (the build uses only the height)."""
-        return bottom, 0.0, 0.0
 
     def lists_due(self, plate_bottom: float) -> bool:
         """Could a pair within 2h be missing from the lists now? (see NeighbourLists)"""
