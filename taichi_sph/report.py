@@ -34,7 +34,10 @@ def probe_report(run_file, threshold_fraction: float = 0.1) -> list[dict]:
 def acoustic_report(run_file) -> dict | None:
     """The acoustic check (analysis.acoustic_check) at the on-plate probe nearest the plate
     centre, with the relief from the nearer plate edge: a dict of its fields and the probe's
-    name, or {"probe", "error"} when the series cannot give it; None without a plate."""
+    name, or {"probe", "error"} when the series cannot give it; None without a plate.
+
+    V is the scene's plate.velocity. A plate that follows plate.velocity_table (a ramp, say)
+    is checked against that nominal speed, and the dict names the table (`velocity_table`)."""
     sv = run_file.scene_values
     if "plate.velocity" not in sv:
         return None
@@ -43,13 +46,18 @@ def acoustic_report(run_file) -> dict | None:
         return None
     probe = min(riding, key=lambda n: float(np.linalg.norm(np.atleast_1d(sv[f"probes.{n}.position"]))))
     extents = [float(sv["plate.width"])] + ([float(sv["plate.depth"])] if sv.get("plate.depth") is not None else [])
+    velocity = float(sv["plate.velocity"])
     try:
         check = analysis.acoustic_check(run_file.time, run_file.probes[probe], float(sv.get("fluid.rho0", 1000.0)),
-                                        float(run_file.attrs["c0"]), float(sv["plate.velocity"]), min(extents) / 2)
+                                        float(run_file.attrs["c0"]), velocity, min(extents) / 2)
     except ValueError as exc:
         return dict(probe=probe, error=str(exc))
-    return dict(probe=probe, t_contact=check.t_contact, t_relief=check.t_relief, mean_pa=check.mean,
-                theory_pa=check.theory, ratio=check.ratio, peak_pa=check.peak, overshoot=check.overshoot)
+    result = dict(probe=probe, t_contact=check.t_contact, t_relief=check.t_relief, mean_pa=check.mean,
+                  theory_pa=check.theory, ratio=check.ratio, peak_pa=check.peak, overshoot=check.overshoot,
+                  velocity_ms=velocity)
+    if sv.get("plate.velocity_table"):
+        result["velocity_table"] = str(sv["plate.velocity_table"])
+    return result
 
 
 def acoustic_line(acoustic: dict) -> str:
@@ -58,4 +66,6 @@ def acoustic_line(acoustic: dict) -> str:
     a = acoustic
     return (f"acoustic check at {a['probe']}: mean {a['mean_pa'] / 1e5:.3f} bar over "
             f"{a['t_contact'] * 1e3:.3f}-{a['t_relief'] * 1e3:.3f} ms = {a['ratio']:.3f} of rho0 c0 V (1 + 2V/c0) "
-            f"= {a['theory_pa'] / 1e5:.3f} bar; peak {a['peak_pa'] / 1e5:.3f} bar, overshoot {a['overshoot']:.3f}")
+            f"= {a['theory_pa'] / 1e5:.3f} bar; peak {a['peak_pa'] / 1e5:.3f} bar, overshoot {a['overshoot']:.3f}"
+            + (f" (V = {a['velocity_ms']:g} m/s is plate.velocity; the plate follows {a['velocity_table']})"
+               if "velocity_table" in a else ""))

@@ -1,6 +1,7 @@
 """The command line end to end, as a user runs it: run -> HDF5 (+ XDMF) -> report."""
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -72,6 +73,18 @@ def test_report_matches_the_probe_series(plate_run):
     text = taichi_sph("report", str(out)).stdout
     assert "P2" in text and "peak (bar)" in text
     assert f"acoustic check at P2: mean {check.mean / 1e5:.3f} bar" in text and f"overshoot {check.overshoot:.3f}" in text
+    assert "velocity_table" not in acoustic and acoustic["velocity_ms"] == 4.0
+
+
+def test_report_says_which_speed_a_tabulated_plate_is_checked_against(plate_run, tmp_path):
+    out, _ = plate_run
+    ramped = tmp_path / "ramped.h5"
+    shutil.copy(out, ramped)
+    with h5py.File(ramped, "r+") as f:  # as a run whose plate followed a ramp to 4 m/s
+        f["scene"].attrs["plate.velocity_table"] = "ramp.csv"
+    acoustic = json.loads(taichi_sph("report", str(ramped), "--json").stdout)["acoustic"]
+    assert acoustic["velocity_table"] == "ramp.csv" and acoustic["velocity_ms"] == 4.0
+    assert "V = 4 m/s is plate.velocity; the plate follows ramp.csv" in taichi_sph("report", str(ramped)).stdout
 
 
 def test_plate_map_is_stored_and_drawn(plate_run, tmp_path):
