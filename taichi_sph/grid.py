@@ -1,8 +1,10 @@
-"""Cell-grid neighbour search: counting sort by cell, with a scan that runs on every backend.
+"""Cell-grid neighbour search: counting sort by cell, with a scan that runs on every backend;
+and the Verlet neighbour lists built with it (NeighbourLists, at the end).
 
-The grid's cells are support/reach wide (reach = 2: cells of h), so a particle's neighbours
-lie in the (2 reach + 1)^d cells around its own; cells of h waste a third fewer candidate
-pairs than cells of 2h (25 h^2 against 36 h^2 of searched area in 2D, for pi 4 h^2 of support). Each step (Green 2008, "Particle simulation using CUDA"):
+For a search radius `support` (the solver's is 2h + skin) the cells are support/reach wide,
+reach = 2, so a particle's neighbours lie in the 5^d cells around its own; cells of half the
+radius waste a third fewer candidate pairs than cells of the whole radius (25 against 36
+squared half-radii of searched area in 2D). Each build (Green 2008, "Particle simulation using CUDA"):
 
   1. count the particles in each cell (an integer atomic returns each particle's rank);
   2. exclusive scan of the counts -> first slot of each cell;
