@@ -94,6 +94,19 @@ class FluidModel:
             lo, hi = self.bnd.plate_box(plate_bottom)
         return lo, hi
 
+    @ti.func
+    def neighbour(self, k, m, xi, near, lo, hi):
+        """Entry m of slot k's neighbour list: (j, x_ij, r^2, interacts), where interacts means
+        within the support and visible across the plate (near = near_plate(xi))."""
+        j = self.lists.index[k * self.lists.width + m]
+        x_ij = xi - self.p.position_s[j]
+        r2 = x_ij.dot(x_ij)
+        seen = r2 < self.support2
+        if ti.static(self.has_plate):
+            if seen:
+                seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j], lo, hi)
+        return j, x_ij, r2, seen
+
     # -- passes -----------------------------------------------------------------------------
     @ti.func
     def gather(self, plate_accel):
@@ -142,31 +155,24 @@ class FluidModel:
                 drho = 0.0
                 density_diffusion = 0.0
                 acc = ti.Vector.zero(self.p.real, self.dim)
-                row = k * self.lists.width
                 for m in range(self.lists.count[k]):
-                    j = self.lists.index[row + m]
-                    x_ij = xi - self.p.position_s[j]
-                    r2 = x_ij.dot(x_ij)
-                    if r2 < self.support2:
-                        seen = True
-                        if ti.static(self.has_plate):
-                            seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j], lo, hi)
-                        if seen:
-                            f = wendland_f(ti.sqrt(r2) / self.h, self.a_d, self.h)  # grad W = f x_ij
-                            u_ij = ui - self.p.velocity_s[j]
-                            inv_rho_j = self.p.inv_density_s[j]
-                            drho += f * u_ij.dot(x_ij)
-                            if ti.static(self.diffusion > 0):
-                                density_diffusion -= (self.p.density_s[j] - self.p.density_s[k]) * f * inv_rho_j
-                            acc -= ((p_i + self.p.pressure_s[j]) * inv_rho_i * inv_rho_j * f) * x_ij
-                            if ti.static(self.viscous):  # mu_i + mu_j = nu (rho_i + rho_j)
-                                acc += (self.nu * (inv_rho_i + inv_rho_j) * f * r2 / (r2 + self.eta2)) * u_ij
-                            if ti.static(self.alpha > 0):
-                                approach = u_ij.dot(x_ij)
-                                if approach < 0.0:
-                                    mu = self.h * approach / (r2 + self.eta2)
-                                    rho_bar = 0.5 * (self.p.density_s[k] + self.p.density_s[j])
-                                    acc += (self.alpha * self.c0 * mu / rho_bar * f) * x_ij
+                    j, x_ij, r2, seen = self.neighbour(k, m, xi, near, lo, hi)
+                    if seen:
+                        f = wendland_f(ti.sqrt(r2) / self.h, self.a_d, self.h)  # grad W = f x_ij
+                        u_ij = ui - self.p.velocity_s[j]
+                        inv_rho_j = self.p.inv_density_s[j]
+                        drho += f * u_ij.dot(x_ij)
+                        if ti.static(self.diffusion > 0):
+                            density_diffusion -= (self.p.density_s[j] - self.p.density_s[k]) * f * inv_rho_j
+                        acc -= ((p_i + self.p.pressure_s[j]) * inv_rho_i * inv_rho_j * f) * x_ij
+                        if ti.static(self.viscous):  # mu_i + mu_j = nu (rho_i + rho_j)
+                            acc += (self.nu * (inv_rho_i + inv_rho_j) * f * r2 / (r2 + self.eta2)) * u_ij
+                        if ti.static(self.alpha > 0):
+                            approach = u_ij.dot(x_ij)
+                            if approach < 0.0:
+                                mu = self.h * approach / (r2 + self.eta2)
+                                rho_bar = 0.5 * (self.p.density_s[k] + self.p.density_s[j])
+                                acc += (self.alpha * self.c0 * mu / rho_bar * f) * x_ij
                 acc = acc * self.mass + g
                 i = self.grid.sorted_id[k]
                 if ti.static(self.diffusion > 0):
@@ -189,19 +195,12 @@ class FluidModel:
                     near = self.bnd.near_plate(xi, lo, hi)
                 kernel_sum = w0
                 volume_sum = w0 * self.p.inv_density_s[k]
-                row = k * self.lists.width
                 for m in range(self.lists.count[k]):
-                    j = self.lists.index[row + m]
-                    x_ij = xi - self.p.position_s[j]
-                    r2 = x_ij.dot(x_ij)
-                    if r2 < self.support2:
-                        seen = True
-                        if ti.static(self.has_plate):
-                            seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j], lo, hi)
-                        if seen:
-                            w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
-                            kernel_sum += w
-                            volume_sum += w * self.p.inv_density_s[j]
+                    j, x_ij, r2, seen = self.neighbour(k, m, xi, near, lo, hi)
+                    if seen:
+                        w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
+                        kernel_sum += w
+                        volume_sum += w * self.p.inv_density_s[j]
                 rho = kernel_sum / volume_sum
                 if ti.static(self.pressure_floor):
                     rho = ti.max(rho, self.min_density)
@@ -219,16 +218,10 @@ class FluidModel:
                 if ti.static(self.has_plate):
                     near = self.bnd.near_plate(xi, lo, hi)
                 count = 0
-                row = k * self.lists.width
                 for m in range(self.lists.count[k]):
-                    j = self.lists.index[row + m]
-                    x_ij = xi - self.p.position_s[j]
-                    if x_ij.dot(x_ij) < self.support2:
-                        seen = True
-                        if ti.static(self.has_plate):
-                            seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j], lo, hi)
-                        if seen:
-                            count += 1
+                    _, _, _, seen = self.neighbour(k, m, xi, near, lo, hi)
+                    if seen:
+                        count += 1
                 total += count
         return total
 
