@@ -11,7 +11,7 @@ OUT=${OUT:-/tmp/gpu_check}
 mkdir -p "$OUT"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
 [ -x .venv/bin/taichi-sph ] || bash .ci/setup
-.venv/bin/python -m pytest -q -k "cuda" tests/test_grid.py tests/test_kernel.py 2>&1 \
+.venv/bin/python -m pytest -q -k "cuda" tests/test_grid.py tests/test_kernel.py tests/test_neighbour_lists.py 2>&1 \
     | tail -n 5 | tee "$OUT/tests.txt"
 .venv/bin/taichi-sph bench --arch cuda --case plate3d --steps 100 --json | tee "$OUT/bench3d.json"
 .venv/bin/taichi-sph bench --arch cuda --case plate2d --steps 500 --json | tee "$OUT/bench2d.json"
