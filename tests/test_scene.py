@@ -236,6 +236,7 @@ BAD_OVERRIDES = [
     ("end-inf", ["time.end=inf"], ["time.end", "inf"]),
     ("viscosity-minus-inf", ["fluid.viscosity=-inf"], ["fluid.viscosity", "-inf"]),
     ("delta-sph-negative", ["fluid.delta_sph=-0.1"], ["fluid.delta_sph", "-0.1"]),
+    ("skin-negative", ["resolution.skin_over_dx=-0.1"], ["resolution.skin_over_dx", "-0.1"]),
     ("dx-zero", ["resolution.dx=0"], ["resolution.dx", "0"]),
     ("dx-negative", ["resolution.dx=-0.01"], ["resolution.dx", "-0.01"]),
     ("dx-too-coarse", ["resolution.dx=0.3"], ["resolution.dx", "0.3"]),
