@@ -98,7 +98,7 @@ class FluidModel:
     def neighbour(self, k, m, xi, near, lo, hi):
         """Entry m of slot k's neighbour list: (j, x_ij, r^2, interacts), where interacts means
         within the support and visible across the plate (near = near_plate(xi))."""
-        j = self.lists.index[k * self.lists.width + m]
+        j = self.lists.index[self.lists.at(k, m)]
         x_ij = xi - self.p.position_s[j]
         r2 = x_ij.dot(x_ij)
         seen = r2 < self.support2

@@ -162,12 +162,16 @@ class NeighbourLists:
     A pair's distance changes by at most the sum of the two particles' displacements, so the
     lists stay complete while twice the largest displacement since the build is below the
     skin (the solver also counts the plate's, which moves the ghosts it mirrors). Between
-    builds the pair loops read `width` slots per particle, each row contiguous, and keep only
-    the pairs within 2h: the wasted candidates drop from about half of the grid's cells to
-    the skin's thin shell, and the grid, the sort and the ghost set are not redone each step.
+    builds the pair loops read up to `width` slots per particle and keep only the pairs within
+    2h: the wasted candidates drop from about half of the grid's cells to the skin's thin
+    shell, and the grid, the sort and the ghost set are not redone each step.
+
+    Layout: on a CPU each particle's row is contiguous (one thread walks it); on a GPU entry m
+    of all particles is contiguous (`column_major`), so a warp's threads, which hold
+    neighbouring particles, read neighbouring words.
     """
 
-    def __init__(self, grid: NeighbourGrid, radius: float, dx: float, capacity: int):
+    def __init__(self, grid: NeighbourGrid, radius: float, dx: float, capacity: int, column_major: bool = False):
         self.grid = grid
         self.dim = grid.dim
         self.radius2 = float(radius) ** 2
@@ -176,12 +180,21 @@ class NeighbourLists:
         ball = math.pi * (radius / dx) ** 2 if self.dim == 2 else 4.0 / 3.0 * math.pi * (radius / dx) ** 3
         self.width = int(2 * ball) + 8
         self.capacity = capacity
+        self.column_major = column_major
         self.count = ti.field(ti.i32, capacity)
-        self.index = ti.field(ti.i32, capacity * self.width)  # row k: slots width k .. width (k+1)
+        self.index = ti.field(ti.i32, capacity * self.width)  # entry m of slot k at at(k, m)
         self.overflow = ti.field(ti.i32, ())  # the largest list wanted when it exceeds width, else 0
 
     def memory_bytes(self) -> int:
         return 4 * self.capacity * (self.width + 1)
+
+    @ti.func
+    def at(self, k, m):
+        """Where entry m of slot k's list is stored in `index`."""
+        place = k * self.width + m
+        if ti.static(self.column_major):
+            place = m * self.capacity + k
+        return place
 
     @ti.func
     def build(self, positions: ti.template(), tags: ti.template(), listed_tag: ti.template(), n):
@@ -193,7 +206,6 @@ class NeighbourLists:
             if tags[k] == listed_tag:
                 xi = positions[k]
                 base = self.grid.cell_coord(xi)
-                row = k * self.width
                 for group in range(self.grid.row_groups):
                     for r in ti.static(range(self.grid.rows_unrolled)):
                         span = self.grid.row_range(base, group * self.grid.rows_unrolled + r)
@@ -201,7 +213,7 @@ class NeighbourLists:
                             x_ij = xi - positions[j]
                             if x_ij.dot(x_ij) < self.radius2 and j != k:
                                 if count < self.width:
-                                    self.index[row + count] = j
+                                    self.index[self.at(k, count)] = j
                                 count += 1
                 if count > self.width:
                     ti.atomic_max(self.overflow[None], count)

@@ -124,7 +124,8 @@ class Simulation:
         # cells span the lists' reach, so point queries (probes, the renderer) between builds
         # still find every particle within 2h among the cells binned at the build
         self.grid = NeighbourGrid(lower, upper, support + self.skin, self.particles.capacity, reach=grid_reach)
-        self.lists = NeighbourLists(self.grid, support + self.skin, scene.resolution.dx, self.particles.capacity)
+        self.lists = NeighbourLists(self.grid, support + self.skin, scene.resolution.dx, self.particles.capacity,
+                                    column_major=self.backend.is_gpu)
         self.boundaries = Boundaries(scene, self.particles)
         self.fluid = FluidModel(scene, self.particles, self.grid, self.lists, self.boundaries)
         self.probes = ProbeSet.named(scene, self.fluid)
