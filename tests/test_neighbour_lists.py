@@ -60,7 +60,7 @@ def test_skin_sets_how_long_lists_last(cpu):
         advance(sim, 60)
         lasting[skin] = sim.list_builds
     assert lasting[0.0] == 60  # no skin: a build every step, as a plain cell search
-    assert lasting[0.3] <= 12  # at 7 m/s, C = 0.1: a build every 5 steps or fewer
+    assert lasting[0.3] <= 12  # at 7 m/s, C = 0.1: the lists last 5 steps or more
 
 
 def test_a_full_list_stops_the_run_with_the_reason(cpu):
