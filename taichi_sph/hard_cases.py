@@ -249,8 +249,8 @@ class Precision(Case):
                 f"{100 * m['relative_difference']:.2f} % apart")
 
 
-CASES = {c.name: c for c in (SoundSpeed1480(), FastIntoAerated(), FastSchemeIntoAerated(), SeedStart(), ThinPlate(), Splash(),
-                             StillTank(), Precision())}
+CASES = {c.name: c for c in (SoundSpeed1480(), FastIntoAerated(), FastSchemeIntoAerated(), SeedStart(), ThinPlate(),
+                             Splash(), StillTank(), Precision())}
 
 
 def markdown(outcomes: list[Outcome]) -> str:

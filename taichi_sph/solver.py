@@ -446,9 +446,9 @@ class Simulation:
         """Could a pair within 2h be missing from the lists now? (see NeighbourLists)"""
         return not self.lists_valid or 2.0 * (self.drift + abs(plate_bottom - self.bottom_at_build)) >= self.skin
 
-    def ensure_lists(self, timer=None) -> None:
-        """Rebuild the neighbour lists (ghost set, cell sort) if they are due for this state."""
-        bottom, speed, accel = self.plate_motion(self.time)
+    def ensure_lists(self, bottom: float, speed: float, accel: float, timer=None) -> None:
+        """Rebuild the neighbour lists (ghost set, cell sort) if they are due for this state,
+        with the plate at `bottom`, moving down at `speed` (plate_motion)."""
         if not self.lists_due(bottom):
             return
         start = time.perf_counter()
@@ -467,8 +467,9 @@ class Simulation:
 
     def prepare_sorted(self) -> None:
         """Ghosts and sorted arrays for the current state (renderer, probes, count of pairs)."""
-        self.ensure_lists()
-        self._prepare(*self.plate_motion(self.time))
+        motion = self.plate_motion(self.time)
+        self.ensure_lists(*motion)
+        self._prepare(*motion)
 
     def step(self, timer=None) -> StepInfo:
         """Advance one time step; raise BlowUp if the new state is unphysical.
@@ -478,8 +479,8 @@ class Simulation:
         shepard = self.shepard_every > 0 and self.step_count > 0 and self.step_count % self.shepard_every == 0
         if self.probe_rows == self.probes.chunk:
             raise RuntimeError("probe buffer full: call take_probe_rows() every `chunk` steps")
-        self.ensure_lists(timer)
         bottom, speed, accel = self.plate_motion(self.time)
+        self.ensure_lists(bottom, speed, accel, timer)
         euler_step = int(self.restart_verlet or self.step_count % self.verlet_euler_every == 0)
         if timer is None:
             self._step(bottom, speed, accel, self.probe_rows, euler_step, bool(shepard))
