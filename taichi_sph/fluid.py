@@ -28,6 +28,18 @@ Optional, off unless a scene asks (compiled out when off):
     diffuses towards the neighbours' (-F > 0). This plain form also diffuses the hydrostatic
     gradient (Antuono et al. 2012 correct that); over an impact's milliseconds it does not matter.
 Both rates come from one sweep over the neighbours: they depend only on state n (Euler).
+
+Two schedules of that sweep give the same sums (to rounding):
+    full    (GPU backends) one thread per fluid particle walks its whole list and sums
+            its own terms; every pair is computed twice, once from each side;
+    striped (CPU) every pair is computed once, by the particle that owns it (the lists
+            put owned pairs first, grid.NeighbourLists), which adds the term to its own sums
+            and the mirror term to the neighbour's: continuity is symmetric in i and j,
+            momentum antisymmetric (Newton's third law). No two threads may add to one
+            particle at once, and float atomics cost more than the pair, so the sorted
+            slots are cut into stripes at least `reach` wide: a pair of stripe s writes only
+            to stripes s and s + 1, so all even stripes run in parallel, then all odd ones,
+            each stripe on one thread in slot order (deterministic sums).
 """
 
 
@@ -36,10 +48,18 @@ import taichi as ti
 from .kernel import normalisation, wendland_f, wendland_w
 from .particles import FLUID, PLATE_GHOST, RETIRED
 
+SCHEDULES = ("full", "striped")
+MIN_STRIPE = 256  # slots: narrower stripes would cost more in task overhead than they balance
+# Taichi's CPU runtime runs a range-for of fewer than about a thousand iterations on one
+# thread; the stripe loop gives each stripe this many iterations, so that it spreads
+STRIPE_SPREAD = 1024
+
 
 @ti.data_oriented
 class FluidModel:
-    def __init__(self, scene, particles, grid, lists, boundaries):
+    def __init__(self, scene, particles, grid, lists, boundaries, schedule: str = "full"):
+        if schedule not in SCHEDULES:
+            raise ValueError(f"schedule = {schedule!r}: expected one of {', '.join(SCHEDULES)}")
         self.p = particles
         self.grid = grid  # point queries (probes, renderer)
         self.lists = lists  # particle pairs
@@ -67,6 +87,17 @@ class FluidModel:
         self.has_plate = scene.plate is not None
         self.hydrostatic_ghosts = scene.boundary.ghost_pressure == "hydrostatic"
         self.min_volume_fraction = 0.5  # interpolation shows "no water" below half a kernel sum
+        self.striped = schedule == "striped"
+        if self.striped:  # each fluid slot's sums (sorted order), one record per slot
+            vec = ti.types.vector(scene.dim, particles.real)
+            self.continuity_sum = ti.field(particles.real)
+            self.momentum_sum = vec.field()
+            self.diffusion_sum = ti.field(particles.real)
+            ti.root.dense(ti.i, particles.capacity).place(self.continuity_sum, self.momentum_sum, self.diffusion_sum)
+
+    def memory_bytes(self) -> int:
+        real = 4 if self.p.real == ti.f32 else 8
+        return self.p.capacity * real * (2 + self.dim) if self.striped else 0
 
     # -- point functions ----------------------------------------------------------------
     @ti.func
@@ -139,48 +170,146 @@ class FluidModel:
                 self.p.pressure_s[k] = p
 
     @ti.func
+    def pair_terms(self, k, j, x_ij, r2, ui, inv_rho_i, p_i):
+        """Pair (i = slot k, j)'s terms, before the factor m: continuity f u_ij . x_ij and
+        momentum for i, and the delta-SPH sums of i and of j. For j the continuity term is
+        the same and the momentum term its opposite."""
+        f = wendland_f(ti.sqrt(r2) / self.h, self.a_d, self.h)  # grad W = f x_ij
+        u_ij = ui - self.p.velocity_s[j]
+        inv_rho_j = self.p.inv_density_s[j]
+        continuity = f * u_ij.dot(x_ij)
+        momentum = -((p_i + self.p.pressure_s[j]) * inv_rho_i * inv_rho_j * f) * x_ij
+        if ti.static(self.viscous):  # mu_i + mu_j = nu (rho_i + rho_j)
+            momentum += (self.nu * (inv_rho_i + inv_rho_j) * f * r2 / (r2 + self.eta2)) * u_ij
+        if ti.static(self.alpha > 0):
+            approach = u_ij.dot(x_ij)
+            if approach < 0.0:
+                mu = self.h * approach / (r2 + self.eta2)
+                rho_bar = 0.5 * (self.p.density_s[k] + self.p.density_s[j])
+                momentum += (self.alpha * self.c0 * mu / rho_bar * f) * x_ij
+        diffusion_i = 0.0
+        diffusion_j = 0.0
+        if ti.static(self.diffusion > 0):
+            gap = self.p.density_s[j] - self.p.density_s[k]
+            diffusion_i = -gap * f * inv_rho_j
+            diffusion_j = gap * f * inv_rho_i
+        return continuity, momentum, diffusion_i, diffusion_j
+
+    @ti.func
+    def finish_rates(self, k, continuity, momentum, diffusion, g, max_speed2: ti.template(),
+                     max_accel2: ti.template()):
+        """Slot k's sums into its particle's density rate and acceleration; the maxima for dt."""
+        ui = self.p.velocity_s[k]
+        acc = momentum * self.mass + g
+        drho = continuity
+        if ti.static(self.diffusion > 0):
+            drho += self.diffusion * diffusion
+        i = self.grid.sorted_id[k]
+        self.p.density_rate[i] = drho * self.mass
+        self.p.acceleration[i] = acc
+        # read before the atomic: most particles do not raise the maximum, and an atomic
+        # on one shared word from every thread costs more than the read
+        speed2 = ui.dot(ui)
+        accel2 = acc.dot(acc)
+        if speed2 > max_speed2[None]:
+            ti.atomic_max(max_speed2[None], speed2)
+        if accel2 > max_accel2[None]:
+            ti.atomic_max(max_accel2[None], accel2)
+
+    @ti.func
     def rates(self, plate_bottom, max_speed2: ti.template(), max_accel2: ti.template()):
-        """Continuity and momentum for every fluid particle, in one sweep; also the maxima for dt."""
+        """Continuity and momentum for every fluid particle, in one sweep over the pairs
+        (the schedule chosen at construction); also the maxima for dt."""
+        if ti.static(self.striped):
+            self.rates_striped(plate_bottom, max_speed2, max_accel2)
+        else:
+            self.rates_full(plate_bottom, max_speed2, max_accel2)
+
+    @ti.func
+    def rates_full(self, plate_bottom, max_speed2: ti.template(), max_accel2: ti.template()):
         lo, hi = self.plate_box_or_empty(plate_bottom)
         g = self.gravity_vector()
         for k in range(self.p.n_total()):
             if self.p.tag_s[k] == FLUID:
                 xi = self.p.position_s[k]
                 ui = self.p.velocity_s[k]
-                inv_rho_i = 1.0 / self.p.density_s[k]
+                inv_rho_i = self.p.inv_density_s[k]
                 p_i = self.p.pressure_s[k]
                 near = False
                 if ti.static(self.has_plate):
                     near = self.bnd.near_plate(xi, lo, hi)
-                drho = 0.0
-                density_diffusion = 0.0
-                acc = ti.Vector.zero(self.p.real, self.dim)
+                continuity = 0.0
+                diffusion = 0.0
+                momentum = ti.Vector.zero(self.p.real, self.dim)
                 for m in range(self.lists.count[k]):
                     j, x_ij, r2, seen = self.neighbour(k, m, xi, near, lo, hi)
                     if seen:
-                        f = wendland_f(ti.sqrt(r2) / self.h, self.a_d, self.h)  # grad W = f x_ij
-                        u_ij = ui - self.p.velocity_s[j]
-                        inv_rho_j = self.p.inv_density_s[j]
-                        drho += f * u_ij.dot(x_ij)
+                        c, a, d, _ = self.pair_terms(k, j, x_ij, r2, ui, inv_rho_i, p_i)
+                        continuity += c
+                        momentum += a
+                        diffusion += d
+                self.finish_rates(k, continuity, momentum, diffusion, g, max_speed2, max_accel2)
+
+    @ti.func
+    def rates_striped(self, plate_bottom, max_speed2: ti.template(), max_accel2: ti.template()):
+        lo, hi = self.plate_box_or_empty(plate_bottom)
+        g = self.gravity_vector()
+        n = self.p.n_total()
+        for k in range(n):
+            self.continuity_sum[k] = 0.0
+            self.momentum_sum[k] = ti.Vector.zero(self.p.real, self.dim)
+            self.diffusion_sum[k] = 0.0
+        for parity in ti.static(range(2)):
+            for t in range(self.stripes_of_parity(n, parity) * STRIPE_SPREAD):
+                if t % STRIPE_SPREAD == 0:
+                    width = self.stripe_width()
+                    first = (2 * (t // STRIPE_SPREAD) + parity) * width
+                    for k in range(first, ti.min(first + width, n)):  # one thread, in order
+                        self.owned_pairs(k, lo, hi)
+        for k in range(n):
+            if self.p.tag_s[k] == FLUID:
+                self.finish_rates(k, self.continuity_sum[k], self.momentum_sum[k], self.diffusion_sum[k], g,
+                                  max_speed2, max_accel2)
+
+    @ti.func
+    def stripe_width(self):
+        return ti.max(self.lists.reach[None] + 1, MIN_STRIPE)
+
+    @ti.func
+    def stripes_of_parity(self, n, parity):
+        stripes = (n + self.stripe_width() - 1) // self.stripe_width()
+        return (stripes + 1 - parity) // 2
+
+    @ti.func
+    def owned_pairs(self, k, lo, hi):
+        """Slot k's owned pairs, added to both sides' sums (plain stores: see the module)."""
+        if self.p.tag_s[k] == FLUID:
+            xi = self.p.position_s[k]
+            ui = self.p.velocity_s[k]
+            inv_rho_i = self.p.inv_density_s[k]
+            p_i = self.p.pressure_s[k]
+            near = False
+            if ti.static(self.has_plate):
+                near = self.bnd.near_plate(xi, lo, hi)
+            continuity = 0.0
+            diffusion = 0.0
+            momentum = ti.Vector.zero(self.p.real, self.dim)
+            for m in range(self.lists.owned_count[k]):
+                j, x_ij, r2, seen = self.neighbour(k, m, xi, near, lo, hi)
+                if seen:
+                    c, a, d_i, d_j = self.pair_terms(k, j, x_ij, r2, ui, inv_rho_i, p_i)
+                    continuity += c
+                    momentum += a
+                    diffusion += d_i
+                    if self.p.tag_s[j] == FLUID:
+                        self.continuity_sum[j] = self.continuity_sum[j] + c
+                        self.momentum_sum[j] = self.momentum_sum[j] - a
                         if ti.static(self.diffusion > 0):
-                            density_diffusion -= (self.p.density_s[j] - self.p.density_s[k]) * f * inv_rho_j
-                        acc -= ((p_i + self.p.pressure_s[j]) * inv_rho_i * inv_rho_j * f) * x_ij
-                        if ti.static(self.viscous):  # mu_i + mu_j = nu (rho_i + rho_j)
-                            acc += (self.nu * (inv_rho_i + inv_rho_j) * f * r2 / (r2 + self.eta2)) * u_ij
-                        if ti.static(self.alpha > 0):
-                            approach = u_ij.dot(x_ij)
-                            if approach < 0.0:
-                                mu = self.h * approach / (r2 + self.eta2)
-                                rho_bar = 0.5 * (self.p.density_s[k] + self.p.density_s[j])
-                                acc += (self.alpha * self.c0 * mu / rho_bar * f) * x_ij
-                acc = acc * self.mass + g
-                i = self.grid.sorted_id[k]
-                if ti.static(self.diffusion > 0):
-                    drho += self.diffusion * density_diffusion
-                self.p.density_rate[i] = drho * self.mass
-                self.p.acceleration[i] = acc
-                ti.atomic_max(max_speed2[None], ui.dot(ui))
-                ti.atomic_max(max_accel2[None], acc.dot(acc))
+                            self.diffusion_sum[j] = self.diffusion_sum[j] + d_j
+            self.continuity_sum[k] = self.continuity_sum[k] + continuity
+            self.momentum_sum[k] = self.momentum_sum[k] + momentum
+            if ti.static(self.diffusion > 0):
+                self.diffusion_sum[k] = self.diffusion_sum[k] + diffusion
 
     @ti.func
     def shepard(self, plate_bottom):

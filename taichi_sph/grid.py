@@ -169,6 +169,12 @@ class NeighbourLists:
     Layout: on a CPU each particle's row is contiguous (one thread walks it); on a GPU entry m
     of all particles is contiguous (`column_major`), so a warp's threads, which hold
     neighbouring particles, read neighbouring words.
+
+    Each row starts with the pairs its slot *owns*: a neighbour that is not listed itself (a
+    ghost) or comes later in the sorted order; `owned_count` says how many. Every pair of
+    listed slots is owned by exactly one of the two, which lets a pair loop visit it once
+    (fluid.FluidModel's striped schedule). `reach` is the largest j - k of an owned pair
+    between listed slots: how far in the sorted order such a visit can write.
     """
 
     def __init__(self, grid: NeighbourGrid, radius: float, dx: float, capacity: int, column_major: bool = False):
@@ -182,11 +188,13 @@ class NeighbourLists:
         self.capacity = capacity
         self.column_major = column_major
         self.count = ti.field(ti.i32, capacity)
+        self.owned_count = ti.field(ti.i32, capacity)
+        self.reach = ti.field(ti.i32, ())
         self.index = ti.field(ti.i32, capacity * self.width)  # entry m of slot k at at(k, m)
         self.overflow = ti.field(ti.i32, ())  # the largest list wanted when it exceeds width, else 0
 
     def memory_bytes(self) -> int:
-        return 4 * self.capacity * (self.width + 1)
+        return 4 * self.capacity * (self.width + 2)
 
     @ti.func
     def at(self, k, m):
@@ -201,8 +209,10 @@ class NeighbourLists:
         """Lists for the slots [0, n) whose tag is `listed_tag`, from sorted-order positions."""
         for _ in range(1):
             self.overflow[None] = 0
+            self.reach[None] = 0
         for k in range(n):
             count = 0
+            owned = 0
             if tags[k] == listed_tag:
                 xi = positions[k]
                 base = self.grid.cell_coord(xi)
@@ -218,4 +228,24 @@ class NeighbourLists:
                 if count > self.width:
                     ti.atomic_max(self.overflow[None], count)
                     count = self.width
+                owned = self.put_owned_first(k, count, tags, listed_tag)
             self.count[k] = count
+            self.owned_count[k] = owned
+
+    @ti.func
+    def put_owned_first(self, k, count, tags: ti.template(), listed_tag: ti.template()):
+        """Reorder row k so that its owned pairs come first (see the class); their number.
+        Also raises `reach` to this row's farthest owned listed neighbour."""
+        owned = 0
+        farthest = 0
+        for m in range(count):
+            j = self.index[self.at(k, m)]
+            if tags[j] != listed_tag or j > k:
+                if tags[j] == listed_tag:
+                    farthest = ti.max(farthest, j - k)
+                self.index[self.at(k, m)] = self.index[self.at(k, owned)]
+                self.index[self.at(k, owned)] = j
+                owned += 1
+        if farthest > self.reach[None]:
+            ti.atomic_max(self.reach[None], farthest)
+        return owned

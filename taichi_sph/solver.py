@@ -108,7 +108,7 @@ class Simulation:
     `step()` advances one time step; `run(until)` many. Call backend.init() first.
     """
 
-    def __init__(self, scene, ghost_capacity: int | None = None, grid_reach: int = 2):
+    def __init__(self, scene, ghost_capacity: int | None = None, grid_reach: int = 2, schedule: str | None = None):
         self.backend = backend.current()
         self.scene = scene
         self.dim = scene.dim
@@ -127,7 +127,12 @@ class Simulation:
         self.lists = NeighbourLists(self.grid, support + self.skin, scene.resolution.dx, self.particles.capacity,
                                     column_major=self.backend.is_gpu)
         self.boundaries = Boundaries(scene, self.particles)
-        self.fluid = FluidModel(scene, self.particles, self.grid, self.lists, self.boundaries)
+        # each pair once on a CPU, where threads are few and float atomics dear; each pair
+        # from both sides on a GPU, where one thread per particle needs no coordination
+        if schedule is None:
+            schedule = "full" if self.backend.is_gpu else "striped"
+        self.schedule = schedule
+        self.fluid = FluidModel(scene, self.particles, self.grid, self.lists, self.boundaries, schedule)
         self.probes = ProbeSet.named(scene, self.fluid)
 
         self.max_speed2 = ti.field(self.real, ())
@@ -540,6 +545,7 @@ class Simulation:
         """Bytes of the fields this simulation allocated on the device."""
         real = 4 if self.real == ti.f32 else 8
         return (self.particles.memory_bytes() + self.grid.memory_bytes() + self.lists.memory_bytes()
+                + self.fluid.memory_bytes()
                 + real * self.dim * self.particles.n_fluid)  # position_at_build
 
     def counts(self) -> dict[str, int]:
