@@ -50,6 +50,11 @@ from .grid import NeighbourGrid, NeighbourLists
 from .particles import FLUID, RETIRED, Particles, key_stride
 from .probes import ProbeSet
 
+# the step's status array: the health field's four values, then dt and the largest squared
+# drift (floats: a particle index is exact in f32 up to 2^24, 16.7 million)
+STATUS_CODE, STATUS_PARTICLE, STATUS_FLAGS, STATUS_RETIRED, STATUS_DT, STATUS_DRIFT2 = range(6)
+STATUS_SIZE = 6
+
 # health codes, in the order the checks run
 OK, NOT_FINITE, DENSITY, THROUGH_WALL, INSIDE_PLATE, DT_COLLAPSE, GHOST_OVERFLOW, LIST_OVERFLOW = range(8)
 PROBLEMS = {
@@ -139,6 +144,9 @@ class Simulation:
         self.max_accel2 = ti.field(self.real, ())
         self.dt_field = ti.field(self.real, ())
         self.health = ti.field(ti.i32, 4)  # code, particle, flags raised, a particle retired
+        # what the host reads after each step, written by the step kernel into a host array
+        # (one transfer, not one per value): the health, dt and the largest squared drift
+        self._status = np.zeros(STATUS_SIZE, dtype=self.np_real)
         # the neighbour lists' build: fluid positions and plate height then, and since then
         # the largest squared displacement of a fluid particle (from each step's integrate)
         self.position_at_build = ti.Vector.field(scene.dim, self.real, self.particles.n_fluid)
@@ -320,7 +328,9 @@ class Simulation:
                         ti.atomic_add(p.retired_count[None], 1)
                         self.health[3] = 1  # the lists still hold it: rebuild them
                 moved = x - self.position_at_build[i]
-                ti.atomic_max(self.max_drift2[None], moved.dot(moved))
+                drift2 = moved.dot(moved)
+                if drift2 > self.max_drift2[None]:  # read first: few particles raise it
+                    ti.atomic_max(self.max_drift2[None], drift2)
                 p.velocity[i] = u1
                 p.position[i] = x
                 p.density[i] = rho
@@ -357,9 +367,17 @@ class Simulation:
             self.max_drift2[None] = 0.0
             self.health[3] = 0
 
+    @ti.func
+    def write_status(self, status: ti.template()):
+        for _ in range(1):
+            for q in ti.static(range(4)):
+                status[q] = self.health[q]
+            status[STATUS_DT] = self.dt_field[None]
+            status[STATUS_DRIFT2] = self.max_drift2[None]
+
     @ti.kernel
     def _step(self, plate_bottom: float, plate_speed: float, plate_accel: float, probe_row: ti.i32,
-              euler_step: ti.i32, shepard: ti.template()):
+              euler_step: ti.i32, shepard: ti.template(), status: ti.types.ndarray(ndim=1)):
         for _ in range(1):
             self.max_speed2[None] = 0.0
             self.max_accel2[None] = 0.0
@@ -373,6 +391,7 @@ class Simulation:
             self.probes.sample(probe_row, plate_bottom)
         self.choose_dt()
         self.integrate(plate_bottom, plate_speed, euler_step)
+        self.write_status(status)
 
     @ti.kernel
     def _prepare(self, plate_bottom: float, plate_speed: float, plate_accel: float):
@@ -406,9 +425,11 @@ class Simulation:
             self.probes.sample(probe_row, plate_bottom)
 
     @ti.kernel
-    def _phase_integrate(self, plate_bottom: float, plate_speed: float, euler_step: ti.i32):
+    def _phase_integrate(self, plate_bottom: float, plate_speed: float, euler_step: ti.i32,
+                         status: ti.types.ndarray(ndim=1)):
         self.choose_dt()
         self.integrate(plate_bottom, plate_speed, euler_step)
+        self.write_status(status)
 
     def _run_phases(self, bottom, speed, accel, row, euler_step, shepard, timer) -> None:
         """One step as separate kernels, each timed with a device sync: timer(name, seconds)."""
@@ -424,7 +445,7 @@ class Simulation:
             timed("shepard", self._phase_shepard, bottom, accel)
         timed("rates", self._phase_rates, bottom)
         timed("probes", self._phase_probes, bottom, row)
-        timed("integrate", self._phase_integrate, bottom, speed, euler_step)
+        timed("integrate", self._phase_integrate, bottom, speed, euler_step, self._status)
 
     @ti.kernel
     def _count_pairs(self, plate_bottom: float) -> ti.i64:
@@ -488,7 +509,7 @@ class Simulation:
         self.ensure_lists(bottom, speed, accel, timer)
         euler_step = int(self.restart_verlet or self.step_count % self.verlet_euler_every == 0)
         if timer is None:
-            self._step(bottom, speed, accel, self.probe_rows, euler_step, bool(shepard))
+            self._step(bottom, speed, accel, self.probe_rows, euler_step, bool(shepard), self._status)
         else:
             self._run_phases(bottom, speed, accel, self.probe_rows, euler_step, shepard, timer)
         self.restart_verlet = False
@@ -496,15 +517,15 @@ class Simulation:
         self.probe_steps.append(self.step_count)
         self.probe_rows += 1
         read_start = time.perf_counter()
-        health = self.health.to_numpy()
-        dt = float(self.dt_field[None])
-        self.drift = math.sqrt(float(self.max_drift2[None]))
-        if health[3]:
+        status = self._status
+        dt = float(status[STATUS_DT])
+        self.drift = math.sqrt(float(status[STATUS_DRIFT2]))
+        if status[STATUS_RETIRED]:
             self.lists_valid = False
         if timer is not None:
             timer("host", time.perf_counter() - read_start)
-        if health[2]:
-            code, particle = int(health[0]), int(health[1])
+        if status[STATUS_FLAGS]:
+            code, particle = int(status[STATUS_CODE]), int(status[STATUS_PARTICLE])
             position = self.particles.position.to_numpy()[particle] if particle >= 0 else None
             detail = ""
             if code == GHOST_OVERFLOW:
