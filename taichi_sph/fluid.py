@@ -348,7 +348,7 @@ class FluidModel:
                     near = self.bnd.near_plate(xi, lo, hi)
                 count = 0
                 for m in range(self.lists.count[k]):
-                    _, _, _, seen = self.neighbour(k, m, xi, near, lo, hi)
+                    _j, _x_ij, _r2, seen = self.neighbour(k, m, xi, near, lo, hi)
                     if seen:
                         count += 1
                 total += count

@@ -13,8 +13,13 @@ squared half-radii of searched area in 2D). Each build (Green 2008, "Particle si
      does not depend on thread scheduling (bit-reproducible runs and resumes on cpu);
   5. the caller gathers particle attributes in that order (locality in the pair loop).
 
-Cells are numbered with x fastest, so the cells of a row (x-reach .. x+reach) are contiguous:
-the neighbour loop visits (2 reach + 1)^(d-1) slot ranges, not (2 reach + 1)^d cells. Cells beyond the grid edge
+Cells are numbered along the axis with the fewest cells fastest and the one with the most
+slowest (in the tanks here: height fastest, length slowest), so the cells of a row along the
+fastest axis (c - reach .. c + reach) are contiguous: the neighbour loop visits
+(2 reach + 1)^(d-1) slot ranges, not (2 reach + 1)^d cells. That order also keeps a particle's
+neighbours within the fewest slots of it in the sorted order (the striped pair schedule of
+fluid.FluidModel cuts the slots into stripes that wide: narrower stripes, more of them to
+share between threads; 2D seed case: about 400 slots, against 1800 with the length fastest). Cells beyond the grid edge
 are clamped into it (ghosts may lie up to 2h outside the tank); particles marked retired go
 to one extra bucket after the last cell that no query visits.
 
@@ -68,6 +73,7 @@ class NeighbourGrid:
         self.cell_size = float(cell_size)
         self.lower = tuple(float(v) for v in lower)
         self.shape = tuple(max(1, math.ceil((hi - lo) / cell_size)) for lo, hi in zip(lower, upper))
+        self.axes = tuple(sorted(range(self.dim), key=lambda a: self.shape[a]))  # fastest first
         self.n_cells = math.prod(self.shape)
         self.retired_cell = self.n_cells  # the extra bucket
         n_buckets = self.n_cells + 1
@@ -93,9 +99,9 @@ class NeighbourGrid:
 
     @ti.func
     def linear(self, c):
-        index = c[self.dim - 1]
-        for a in ti.static(range(self.dim - 2, -1, -1)):
-            index = index * self.shape[a] + c[a]
+        index = c[self.axes[self.dim - 1]]
+        for q in ti.static(range(self.dim - 2, -1, -1)):
+            index = index * self.shape[self.axes[q]] + c[self.axes[q]]
         return index
 
     @ti.func
@@ -131,14 +137,16 @@ class NeighbourGrid:
     @ti.func
     def row_range(self, base, row):
         """Slot range [start, end) of one row of cells around cell `base`: the cells
-        base + (-reach..reach, offsets of `row` on the other axes). Empty outside the grid.
+        base + (-reach..reach along the fastest axis, offsets of `row` on the other axes).
+        Empty outside the grid.
 
         Callers loop over row = group * rows_unrolled + r, group at run time, r static.
         (A single function returning all rows as a local matrix miscompiles on vulkan.)"""
         c = base
         inside = True
-        for a in ti.static(range(1, self.dim)):
-            c[a] = base[a] + (row // self.span ** (a - 1)) % self.span - self.reach
+        for q in ti.static(range(1, self.dim)):
+            a = ti.static(self.axes[q])
+            c[a] = base[a] + (row // self.span ** (q - 1)) % self.span - self.reach
             if c[a] < 0 or c[a] >= self.shape[a]:
                 inside = False
         start = 0
@@ -146,8 +154,9 @@ class NeighbourGrid:
         if inside:
             first = c
             last = c
-            first[0] = ti.max(base[0] - self.reach, 0)
-            last[0] = ti.min(base[0] + self.reach, self.shape[0] - 1)
+            fast = ti.static(self.axes[0])
+            first[fast] = ti.max(base[fast] - self.reach, 0)
+            last[fast] = ti.min(base[fast] + self.reach, self.shape[fast] - 1)
             start = self.cell_start[self.linear(first)]
             end = self.cell_start[self.linear(last) + 1]
         return ti.Vector([start, end])
