@@ -94,10 +94,13 @@ class FluidModel:
             self.momentum_sum = vec.field()
             self.diffusion_sum = ti.field(particles.real)
             ti.root.dense(ti.i, particles.capacity).place(self.continuity_sum, self.momentum_sum, self.diffusion_sum)
+            self.kernel_sum = ti.field(particles.real)  # the Shepard filter's
+            self.volume_sum = ti.field(particles.real)
+            ti.root.dense(ti.i, particles.capacity).place(self.kernel_sum, self.volume_sum)
 
     def memory_bytes(self) -> int:
         real = 4 if self.p.real == ti.f32 else 8
-        return self.p.capacity * real * (2 + self.dim) if self.striped else 0
+        return self.p.capacity * real * (4 + self.dim) if self.striped else 0
 
     # -- point functions ----------------------------------------------------------------
     @ti.func
@@ -259,17 +262,22 @@ class FluidModel:
             self.continuity_sum[k] = 0.0
             self.momentum_sum[k] = ti.Vector.zero(self.p.real, self.dim)
             self.diffusion_sum[k] = 0.0
+        self.over_stripes(self.owned_pairs, n, lo, hi)
+        for k in range(n):
+            if self.p.tag_s[k] == FLUID:
+                self.finish_rates(k, self.continuity_sum[k], self.momentum_sum[k], self.diffusion_sum[k], g,
+                                  max_speed2, max_accel2)
+
+    @ti.func
+    def over_stripes(self, visit: ti.template(), n, lo, hi):
+        """visit(k, lo, hi) for every slot k < n: the even stripes in parallel, then the odd."""
         for parity in ti.static(range(2)):
             for t in range(self.stripes_of_parity(n, parity) * STRIPE_SPREAD):
                 if t % STRIPE_SPREAD == 0:
                     width = self.stripe_width()
                     first = (2 * (t // STRIPE_SPREAD) + parity) * width
                     for k in range(first, ti.min(first + width, n)):  # one thread, in order
-                        self.owned_pairs(k, lo, hi)
-        for k in range(n):
-            if self.p.tag_s[k] == FLUID:
-                self.finish_rates(k, self.continuity_sum[k], self.momentum_sum[k], self.diffusion_sum[k], g,
-                                  max_speed2, max_accel2)
+                        visit(k, lo, hi)
 
     @ti.func
     def stripe_width(self):
@@ -313,27 +321,65 @@ class FluidModel:
 
     @ti.func
     def shepard(self, plate_bottom):
-        """Shepard density filter (the seed applies it every 10 steps); writes slot-order density."""
+        """Shepard density filter (the seed applies it every 10 steps); writes slot-order density.
+        Both sums are symmetric in the pair (W_ij = W_ji), so the striped schedule applies."""
         lo, hi = self.plate_box_or_empty(plate_bottom)
         w0 = wendland_w(0.0, self.a_d)
-        for k in range(self.p.n_total()):
-            if self.p.tag_s[k] == FLUID:
-                xi = self.p.position_s[k]
-                near = False
-                if ti.static(self.has_plate):
-                    near = self.bnd.near_plate(xi, lo, hi)
-                kernel_sum = w0
-                volume_sum = w0 * self.p.inv_density_s[k]
-                for m in range(self.lists.count[k]):
-                    j, x_ij, r2, seen = self.neighbour(k, m, xi, near, lo, hi)
-                    if seen:
-                        w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
-                        kernel_sum += w
-                        volume_sum += w * self.p.inv_density_s[j]
-                rho = kernel_sum / volume_sum
-                if ti.static(self.pressure_floor):
-                    rho = ti.max(rho, self.min_density)
-                self.p.density[self.grid.sorted_id[k]] = rho
+        n = self.p.n_total()
+        if ti.static(self.striped):
+            for k in range(n):
+                self.kernel_sum[k] = w0
+                self.volume_sum[k] = w0 * self.p.inv_density_s[k]
+            self.over_stripes(self.owned_kernel_sums, n, lo, hi)
+            for k in range(n):
+                if self.p.tag_s[k] == FLUID:
+                    self.set_filtered_density(k, self.kernel_sum[k], self.volume_sum[k])
+        else:
+            for k in range(n):
+                if self.p.tag_s[k] == FLUID:
+                    xi = self.p.position_s[k]
+                    near = False
+                    if ti.static(self.has_plate):
+                        near = self.bnd.near_plate(xi, lo, hi)
+                    kernel_sum = w0
+                    volume_sum = w0 * self.p.inv_density_s[k]
+                    for m in range(self.lists.count[k]):
+                        j, x_ij, r2, seen = self.neighbour(k, m, xi, near, lo, hi)
+                        if seen:
+                            w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
+                            kernel_sum += w
+                            volume_sum += w * self.p.inv_density_s[j]
+                    self.set_filtered_density(k, kernel_sum, volume_sum)
+
+    @ti.func
+    def owned_kernel_sums(self, k, lo, hi):
+        """Slot k's owned pairs' kernel and volume sums, added to both sides (striped)."""
+        if self.p.tag_s[k] == FLUID:
+            xi = self.p.position_s[k]
+            inv_rho_i = self.p.inv_density_s[k]
+            near = False
+            if ti.static(self.has_plate):
+                near = self.bnd.near_plate(xi, lo, hi)
+            kernel_sum = 0.0
+            volume_sum = 0.0
+            for m in range(self.lists.owned_count[k]):
+                j, x_ij, r2, seen = self.neighbour(k, m, xi, near, lo, hi)
+                if seen:
+                    w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
+                    kernel_sum += w
+                    volume_sum += w * self.p.inv_density_s[j]
+                    if self.p.tag_s[j] == FLUID:
+                        self.kernel_sum[j] = self.kernel_sum[j] + w
+                        self.volume_sum[j] = self.volume_sum[j] + w * inv_rho_i
+            self.kernel_sum[k] = self.kernel_sum[k] + kernel_sum
+            self.volume_sum[k] = self.volume_sum[k] + volume_sum
+
+    @ti.func
+    def set_filtered_density(self, k, kernel_sum, volume_sum):
+        rho = kernel_sum / volume_sum
+        if ti.static(self.pressure_floor):
+            rho = ti.max(rho, self.min_density)
+        self.p.density[self.grid.sorted_id[k]] = rho
 
     @ti.func
     def count_pairs(self, plate_bottom) -> ti.i64:

@@ -1,4 +1,5 @@
-"""The two schedules of the pair sweep (fluid.FluidModel) give the same rates.
+"""The two schedules of the pair sweeps (fluid.FluidModel) give the same rates and the same
+Shepard filter.
 
 `striped` (the CPU default) computes each pair once, by the slot that owns it, and hands the
 mirror term to the neighbour; `full` (the GPU default) computes it from both sides. A pair
@@ -10,8 +11,8 @@ models (delta-SPH diffusion, Monaghan viscosity) are checked with those models o
 
 import numpy as np
 import pytest
-
 from conftest import SCENES
+
 from taichi_sph import scene as scene_mod
 from taichi_sph.particles import FLUID
 from taichi_sph.solver import Simulation
@@ -72,3 +73,23 @@ def test_every_listed_pair_has_one_owner_first_in_its_row(cpu):
             assert k in rows[j, :owned[j]], (k, j)
     assert owners and max(owners.values()) == 1
     assert int(lists.reach[None]) == reach
+
+
+def test_striped_shepard_filter_equals_full(cpu):
+    s = scene_mod.load(SCENES / "plate2d.toml", IMPACT)
+    full = Simulation(s, schedule="full")
+    striped = Simulation(s, schedule="striped")
+    advance(full, 40)
+    striped.set_state(**full.state(), time=full.time, step=full.step_count)
+    filtered = {}
+    for name, sim in (("full", full), ("striped", striped)):
+        sim.prepare_sorted()
+        before = sim.particles.density.to_numpy()
+        bottom, _, accel = sim.plate_motion(sim.time)
+        sim._phase_shepard(bottom, accel)
+        filtered[name] = sim.particles.density.to_numpy()
+    changed = np.abs(filtered["full"] - before)
+    assert changed.max() > 1e-3 * s.fluid.rho0  # the filter does change densities here
+    # a wrong mirror term (a missed pair, the volume of the wrong side) moves the filtered
+    # density by a good part of the change; f32 rounding by a few 1e-5 of it
+    assert np.abs(filtered["striped"] - filtered["full"]).max() <= 1e-3 * changed.max()
