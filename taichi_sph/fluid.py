@@ -234,23 +234,7 @@ class FluidModel:
         g = self.gravity_vector()
         for k in range(self.p.n_total()):
             if self.p.tag_s[k] == FLUID:
-                xi = self.p.position_s[k]
-                ui = self.p.velocity_s[k]
-                inv_rho_i = self.p.inv_density_s[k]
-                p_i = self.p.pressure_s[k]
-                near = False
-                if ti.static(self.has_plate):
-                    near = self.bnd.near_plate(xi, lo, hi)
-                continuity = 0.0
-                diffusion = 0.0
-                momentum = ti.Vector.zero(self.p.real, self.dim)
-                for m in range(self.lists.count[k]):
-                    j, x_ij, r2, seen = self.neighbour(k, m, xi, near, lo, hi)
-                    if seen:
-                        c, a, d, _ = self.pair_terms(k, j, x_ij, r2, ui, inv_rho_i, p_i)
-                        continuity += c
-                        momentum += a
-                        diffusion += d
+                continuity, momentum, diffusion = self.rate_sums(k, lo, hi, False)
                 self.finish_rates(k, continuity, momentum, diffusion, g, max_speed2, max_accel2)
 
     @ti.func
@@ -289,31 +273,45 @@ class FluidModel:
         return (stripes + 1 - parity) // 2
 
     @ti.func
-    def owned_pairs(self, k, lo, hi):
-        """Slot k's owned pairs, added to both sides' sums (plain stores: see the module)."""
-        if self.p.tag_s[k] == FLUID:
-            xi = self.p.position_s[k]
-            ui = self.p.velocity_s[k]
-            inv_rho_i = self.p.inv_density_s[k]
-            p_i = self.p.pressure_s[k]
-            near = False
-            if ti.static(self.has_plate):
-                near = self.bnd.near_plate(xi, lo, hi)
-            continuity = 0.0
-            diffusion = 0.0
-            momentum = ti.Vector.zero(self.p.real, self.dim)
-            for m in range(self.lists.owned_count[k]):
-                j, x_ij, r2, seen = self.neighbour(k, m, xi, near, lo, hi)
-                if seen:
-                    c, a, d_i, d_j = self.pair_terms(k, j, x_ij, r2, ui, inv_rho_i, p_i)
-                    continuity += c
-                    momentum += a
-                    diffusion += d_i
+    def rate_sums(self, k, lo, hi, owned: ti.template()):
+        """Fluid slot k's sums over its whole list; or, with `owned`, over its owned pairs,
+        each pair's mirror term added to the fluid neighbour's sums (plain stores: see the
+        module)."""
+        xi = self.p.position_s[k]
+        ui = self.p.velocity_s[k]
+        inv_rho_i = self.p.inv_density_s[k]
+        p_i = self.p.pressure_s[k]
+        near = False
+        if ti.static(self.has_plate):
+            near = self.bnd.near_plate(xi, lo, hi)
+        continuity = 0.0
+        diffusion = 0.0
+        momentum = ti.Vector.zero(self.p.real, self.dim)
+        entries = 0
+        if ti.static(owned):
+            entries = self.lists.owned_count[k]
+        else:
+            entries = self.lists.count[k]
+        for m in range(entries):
+            j, x_ij, r2, seen = self.neighbour(k, m, xi, near, lo, hi)
+            if seen:
+                c, a, d_i, d_j = self.pair_terms(k, j, x_ij, r2, ui, inv_rho_i, p_i)
+                continuity += c
+                momentum += a
+                diffusion += d_i
+                if ti.static(owned):
                     if self.p.tag_s[j] == FLUID:
                         self.continuity_sum[j] = self.continuity_sum[j] + c
                         self.momentum_sum[j] = self.momentum_sum[j] - a
                         if ti.static(self.diffusion > 0):
                             self.diffusion_sum[j] = self.diffusion_sum[j] + d_j
+        return continuity, momentum, diffusion
+
+    @ti.func
+    def owned_pairs(self, k, lo, hi):
+        """Slot k's owned pairs into both sides' sums (the striped schedule's visit)."""
+        if self.p.tag_s[k] == FLUID:
+            continuity, momentum, diffusion = self.rate_sums(k, lo, hi, True)
             self.continuity_sum[k] = self.continuity_sum[k] + continuity
             self.momentum_sum[k] = self.momentum_sum[k] + momentum
             if ti.static(self.diffusion > 0):
@@ -337,40 +335,42 @@ class FluidModel:
         else:
             for k in range(n):
                 if self.p.tag_s[k] == FLUID:
-                    xi = self.p.position_s[k]
-                    near = False
-                    if ti.static(self.has_plate):
-                        near = self.bnd.near_plate(xi, lo, hi)
-                    kernel_sum = w0
-                    volume_sum = w0 * self.p.inv_density_s[k]
-                    for m in range(self.lists.count[k]):
-                        j, x_ij, r2, seen = self.neighbour(k, m, xi, near, lo, hi)
-                        if seen:
-                            w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
-                            kernel_sum += w
-                            volume_sum += w * self.p.inv_density_s[j]
-                    self.set_filtered_density(k, kernel_sum, volume_sum)
+                    kernel_sum, volume_sum = self.kernel_sums(k, lo, hi, False)
+                    self.set_filtered_density(k, w0 + kernel_sum, w0 * self.p.inv_density_s[k] + volume_sum)
 
     @ti.func
-    def owned_kernel_sums(self, k, lo, hi):
-        """Slot k's owned pairs' kernel and volume sums, added to both sides (striped)."""
-        if self.p.tag_s[k] == FLUID:
-            xi = self.p.position_s[k]
-            inv_rho_i = self.p.inv_density_s[k]
-            near = False
-            if ti.static(self.has_plate):
-                near = self.bnd.near_plate(xi, lo, hi)
-            kernel_sum = 0.0
-            volume_sum = 0.0
-            for m in range(self.lists.owned_count[k]):
-                j, x_ij, r2, seen = self.neighbour(k, m, xi, near, lo, hi)
-                if seen:
-                    w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
-                    kernel_sum += w
-                    volume_sum += w * self.p.inv_density_s[j]
+    def kernel_sums(self, k, lo, hi, owned: ti.template()):
+        """Fluid slot k's sums of W and of W / rho_j over its neighbours (the self term left
+        out); with `owned`, over its owned pairs, adding the mirror terms to the neighbour's."""
+        xi = self.p.position_s[k]
+        inv_rho_i = self.p.inv_density_s[k]
+        near = False
+        if ti.static(self.has_plate):
+            near = self.bnd.near_plate(xi, lo, hi)
+        kernel_sum = 0.0
+        volume_sum = 0.0
+        entries = 0
+        if ti.static(owned):
+            entries = self.lists.owned_count[k]
+        else:
+            entries = self.lists.count[k]
+        for m in range(entries):
+            j, x_ij, r2, seen = self.neighbour(k, m, xi, near, lo, hi)
+            if seen:
+                w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
+                kernel_sum += w
+                volume_sum += w * self.p.inv_density_s[j]
+                if ti.static(owned):
                     if self.p.tag_s[j] == FLUID:
                         self.kernel_sum[j] = self.kernel_sum[j] + w
                         self.volume_sum[j] = self.volume_sum[j] + w * inv_rho_i
+        return kernel_sum, volume_sum
+
+    @ti.func
+    def owned_kernel_sums(self, k, lo, hi):
+        """Slot k's owned pairs into both sides' Shepard sums (the striped schedule's visit)."""
+        if self.p.tag_s[k] == FLUID:
+            kernel_sum, volume_sum = self.kernel_sums(k, lo, hi, True)
             self.kernel_sum[k] = self.kernel_sum[k] + kernel_sum
             self.volume_sum[k] = self.volume_sum[k] + volume_sum
 
