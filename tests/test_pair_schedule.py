@@ -35,7 +35,7 @@ def rates(sim):
 
 @pytest.mark.parametrize("models", [[], ["fluid.delta_sph=0.1", "fluid.artificial_viscosity=0.1"]],
                          ids=["seed scheme", "delta-SPH and Monaghan"])
-def test_striped_rates_equal_full_rates(cpu, models):
+def test_striped_sweeps_equal_full_sweeps(cpu, models):
     s = scene_mod.load(SCENES / "plate2d.toml", IMPACT + models)
     full = Simulation(s, schedule="full")
     striped = Simulation(s, schedule="striped")
@@ -47,6 +47,19 @@ def test_striped_rates_equal_full_rates(cpu, models):
     assert np.abs(drho_full).max() > 0 and np.abs(acc_full).max() > 0
     assert np.abs(acc_striped - acc_full).max() <= 1e-5 * np.abs(acc_full).max()
     assert np.abs(drho_striped - drho_full).max() <= 1e-5 * np.abs(drho_full).max()
+
+    # the Shepard filter, striped too, from the same state
+    before = full.particles.density.to_numpy()
+    filtered = []
+    for sim in (full, striped):
+        bottom, _, accel = sim.plate_motion(sim.time)
+        sim._phase_shepard(bottom, accel)
+        filtered.append(sim.particles.density.to_numpy())
+    change = np.abs(filtered[0] - before).max()
+    assert change > 1e-3 * s.fluid.rho0  # the filter does change densities here
+    # a wrong mirror term (a missed pair, the volume of the wrong side) moves the filtered
+    # density by a good part of the change; f32 rounding by a few 1e-5 of it
+    assert np.abs(filtered[1] - filtered[0]).max() <= 1e-3 * change
 
 
 def test_every_listed_pair_has_one_owner_first_in_its_row(cpu):
@@ -74,22 +87,3 @@ def test_every_listed_pair_has_one_owner_first_in_its_row(cpu):
     assert owners and max(owners.values()) == 1
     assert int(lists.reach[None]) == reach
 
-
-def test_striped_shepard_filter_equals_full(cpu):
-    s = scene_mod.load(SCENES / "plate2d.toml", IMPACT)
-    full = Simulation(s, schedule="full")
-    striped = Simulation(s, schedule="striped")
-    advance(full, 40)
-    striped.set_state(**full.state(), time=full.time, step=full.step_count)
-    filtered = {}
-    for name, sim in (("full", full), ("striped", striped)):
-        sim.prepare_sorted()
-        before = sim.particles.density.to_numpy()
-        bottom, _, accel = sim.plate_motion(sim.time)
-        sim._phase_shepard(bottom, accel)
-        filtered[name] = sim.particles.density.to_numpy()
-    changed = np.abs(filtered["full"] - before)
-    assert changed.max() > 1e-3 * s.fluid.rho0  # the filter does change densities here
-    # a wrong mirror term (a missed pair, the volume of the wrong side) moves the filtered
-    # density by a good part of the change; f32 rounding by a few 1e-5 of it
-    assert np.abs(filtered["striped"] - filtered["full"]).max() <= 1e-3 * changed.max()
