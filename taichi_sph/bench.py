@@ -1,7 +1,8 @@
 """`taichi-sph bench`: speed of the step on this machine, split by phase.
 
 A named case (a scene from scenes/, optionally at another dx) runs a warm-up (kernel
-compilation is timed separately), then a fixed number of production steps (one fused
+compilation is timed separately; the warm-up lasts until every kernel variant, the filtered
+steps' included, has run once), then a fixed number of production steps (one fused
 kernel launch each), then the same number again with each pass as its own kernel and a
 device sync around it, which gives the time split. Reported: particles (fluid, ghost),
 mean neighbours, steps/s, particle-steps/s (fluid particles x steps / wall time), the
@@ -36,6 +37,7 @@ class BenchResult:
     mean_neighbours: float
     steps: int
     compile_s: float
+    warmup_steps: int  # at least --warmup: the warm-up also runs each kernel variant once
     wall_s: float
     steps_per_s: float
     particle_steps_per_s: float
@@ -56,7 +58,8 @@ class BenchResult:
         out = [f"case {self.case} on {self.arch} ({self.arch_started}), f{self.fp}, dx = {self.dx:g} m",
                f"  particles: {self.fluid} fluid, {self.ghosts} ghosts; {self.mean_neighbours:.1f} neighbours each",
                f"  neighbour lists: skin {self.skin_over_dx:g} dx, rebuilt every {self.steps_per_list_build:.1f} steps",
-               f"  compile {self.compile_s:.2f} s; {self.steps} steps in {self.wall_s:.3f} s: "
+               f"  compile {self.compile_s:.2f} s, {self.warmup_steps} warm-up steps; "
+               f"{self.steps} steps in {self.wall_s:.3f} s: "
                f"{self.steps_per_s:.1f} steps/s, {self.particle_steps_per_s:.3g} particle-steps/s",
                f"  fastest block of {BLOCK} steps: {1e3 * self.fastest_block_step_s:.3f} ms per step, "
                f"{self.fastest_block_particle_steps_per_s:.3g} particle-steps/s",
@@ -104,10 +107,21 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
     sim.step()  # compiles the fused step
     ti.sync()
     compile_s = clock.perf_counter() - start
-    for _ in range(warmup - 1):
+    # Each kernel compiles on its first use, and a step with the Shepard filter is its own
+    # kernel: warm up for `warmup` steps and at least until one fused step and one split
+    # step (the phase kernels) have filtered, so that no compilation falls in the timing.
+    filtered = {"fused": sim.shepard_every <= 0, "split": sim.shepard_every <= 0}
+    warm_steps = 1
+    while warm_steps < warmup or not filtered["fused"]:
+        filtered["fused"] |= sim.shepard_due()
         _step(sim)
-    # the phase kernels compile on their first use: warm them too
-    _step(sim, timer=lambda *_: None)
+        warm_steps += 1
+    while True:
+        filtered["split"] |= sim.shepard_due()
+        _step(sim, timer=lambda *_: None)
+        warm_steps += 1
+        if filtered["split"]:
+            break
     ti.sync()
 
     builds_before = sim.list_builds
@@ -159,7 +173,7 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
         fp=be.fp, dx=s.resolution.dx, fluid=counts["fluid"], ghosts=counts["ghosts"],
         skin_over_dx=s.resolution.skin_over_dx,
         steps_per_list_build=2 * steps / max(builds_in_timed_steps, 1),
-        mean_neighbours=neighbours, steps=steps, compile_s=compile_s, wall_s=wall, steps_per_s=steps / wall,
+        mean_neighbours=neighbours, steps=steps, compile_s=compile_s, warmup_steps=warm_steps, wall_s=wall, steps_per_s=steps / wall,
         particle_steps_per_s=counts["fluid"] * steps / wall, fastest_block_step_s=fastest,
         fastest_block_particle_steps_per_s=counts["fluid"] / fastest, phase_s={**per_step, "output": output},
         phase_total_s=sum(per_step.values()) + output, phased_step_s=phased_wall / steps + output,

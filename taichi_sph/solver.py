@@ -497,12 +497,16 @@ class Simulation:
         self.ensure_lists(*motion)
         self._prepare(*motion)
 
+    def shepard_due(self) -> bool:
+        """Does the next step apply the Shepard filter (every `time.shepard_every` steps)?"""
+        return self.shepard_every > 0 and self.step_count > 0 and self.step_count % self.shepard_every == 0
+
     def step(self, timer=None) -> StepInfo:
         """Advance one time step; raise BlowUp if the new state is unphysical.
 
         With `timer`, the passes run as separate kernels and timer(phase, seconds) is called
         for each (the benchmark's split); the result is the same."""
-        shepard = self.shepard_every > 0 and self.step_count > 0 and self.step_count % self.shepard_every == 0
+        shepard = self.shepard_due()
         if self.probe_rows == self.probes.chunk:
             raise RuntimeError("probe buffer full: call take_probe_rows() every `chunk` steps")
         bottom, speed, accel = self.plate_motion(self.time)

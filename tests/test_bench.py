@@ -8,7 +8,7 @@ import pytest
 
 from conftest import ROOT
 
-FIELDS = ("case", "arch", "fp", "dx", "fluid", "ghosts", "mean_neighbours", "steps", "compile_s", "wall_s",
+FIELDS = ("case", "arch", "fp", "dx", "fluid", "ghosts", "mean_neighbours", "steps", "compile_s", "warmup_steps", "wall_s",
           "steps_per_s", "particle_steps_per_s", "fastest_block_step_s", "fastest_block_particle_steps_per_s",
           "skin_over_dx", "steps_per_list_build",
           "phase_s", "phase_total_s", "phased_step_s",
@@ -25,6 +25,9 @@ def test_bench_json_has_every_field_and_phases_add_up():
         assert name in result, name
     assert result["fluid"] == 150 * 25 and result["ghosts"] > 0
     assert result["particle_steps_per_s"] > 0 and result["steps"] == 30
+    # --warmup 5 is extended until a fused and a split step have run the Shepard filter
+    # (every 10 steps: steps 10 and 20), so no kernel compiles inside the timing
+    assert result["warmup_steps"] == 21
     assert result["particle_steps_per_s"] == pytest.approx(result["fluid"] * result["steps"] / result["wall_s"])
     # the fastest block of 10 steps is no slower than the mean step
     assert 0 < result["fastest_block_step_s"] <= result["wall_s"] / result["steps"]
