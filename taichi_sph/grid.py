@@ -19,7 +19,7 @@ fastest axis (c - reach .. c + reach) are contiguous: the neighbour loop visits
 (2 reach + 1)^(d-1) slot ranges, not (2 reach + 1)^d cells. That order also keeps a particle's
 neighbours within the fewest slots of it in the sorted order (the striped pair schedule of
 fluid.FluidModel cuts the slots into stripes that wide: narrower stripes, more of them to
-share between threads; 2D seed case: about 400 slots, against 1800 with the length fastest). Cells beyond the grid edge
+share between threads; 2D seed case: 321 slots, against 1,821 with the length fastest). Cells beyond the grid edge
 are clamped into it (ghosts may lie up to 2h outside the tank); particles marked retired go
 to one extra bucket after the last cell that no query visits.
 
