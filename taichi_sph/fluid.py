@@ -29,7 +29,7 @@ Optional, off unless a scene asks (compiled out when off):
     gradient (Antuono et al. 2012 correct that); over an impact's milliseconds it does not matter.
 Both rates come from one sweep over the neighbours: they depend only on state n (Euler).
 
-Two schedules of that sweep give the same sums (to rounding):
+Two schedules of that sweep, and of the Shepard filter's, give the same sums (to rounding):
     full    (GPU backends) one thread per fluid particle walks its whole list and sums
             its own terms; every pair is computed twice, once from each side;
     striped (CPU) every pair is computed once, by the particle that owns it (the lists
