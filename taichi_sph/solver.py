@@ -136,7 +136,6 @@ class Simulation:
         # from both sides on a GPU, where one thread per particle needs no coordination
         if schedule is None:
             schedule = "full" if self.backend.is_gpu else "striped"
-        self.schedule = schedule
         self.fluid = FluidModel(scene, self.particles, self.grid, self.lists, self.boundaries, schedule)
         self.probes = ProbeSet.named(scene, self.fluid)
 
