@@ -410,21 +410,22 @@ class FluidModel:
         weighted = 0.0
         volume_sum = 0.0
         base = self.grid.cell_coord(x)
-        for group in range(self.grid.row_groups):
-            for r in ti.static(range(self.grid.rows_unrolled)):
-                span = self.grid.row_range(base, group * self.grid.rows_unrolled + r)
-                for j in range(span[0], span[1]):
-                    x_j = self.p.position_s[j]
-                    d = x - x_j
-                    r2 = d.dot(d)
-                    if r2 < self.support2:
-                        seen = True
-                        if ti.static(self.has_plate):
-                            seen = self.bnd.visible(x, x_j, self.p.tag_s[j], lo, hi)
-                        if seen:
-                            vw = self.mass * self.p.inv_density_s[j] * wendland_w(ti.sqrt(r2) / self.h, self.a_d)
-                            weighted += self.p.pressure_s[j] * vw
-                            volume_sum += vw
+        # rows at run time, not unrolled as in the list build: a step interpolates at a few
+        # dozen points, and five copies of this body cost seconds of compilation per scene
+        for row in range(self.grid.n_rows):
+            span = self.grid.row_range(base, row)
+            for j in range(span[0], span[1]):
+                x_j = self.p.position_s[j]
+                d = x - x_j
+                r2 = d.dot(d)
+                if r2 < self.support2:
+                    seen = True
+                    if ti.static(self.has_plate):
+                        seen = self.bnd.visible(x, x_j, self.p.tag_s[j], lo, hi)
+                    if seen:
+                        vw = self.mass * self.p.inv_density_s[j] * wendland_w(ti.sqrt(r2) / self.h, self.a_d)
+                        weighted += self.p.pressure_s[j] * vw
+                        volume_sum += vw
         value = 0.0
         if volume_sum >= self.min_volume_fraction:
             value = weighted / volume_sum

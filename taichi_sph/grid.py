@@ -64,9 +64,10 @@ class NeighbourGrid:
         self.reach = reach  # cells searched on each side: cells are support / reach wide
         self.span = 2 * reach + 1
         self.n_rows = self.span ** (self.dim - 1)
-        # Pair loops visit rows as `row_groups` run-time iterations of `rows_unrolled` static
-        # ones: all 5 rows unrolled in 2D (a third faster), none in 3D, where unrolling 25 rows
-        # of the pair loop's body makes LLVM take minutes and gigabytes to compile.
+        # The list build visits rows as `row_groups` run-time iterations of `rows_unrolled`
+        # static ones: all 5 rows unrolled in 2D (a third faster), none in 3D, where unrolling
+        # 25 rows of the search's body makes LLVM take minutes and gigabytes to compile.
+        # Point queries (probes, renderer) loop over all rows at run time.
         self.rows_unrolled = self.span if self.dim == 2 else 1
         self.row_groups = self.n_rows // self.rows_unrolled
         cell_size = support / reach
@@ -140,7 +141,7 @@ class NeighbourGrid:
         base + (-reach..reach along the fastest axis, offsets of `row` on the other axes).
         Empty outside the grid.
 
-        Callers loop over row = group * rows_unrolled + r, group at run time, r static.
+        `row` may be a run-time value; the list build unrolls it (group * rows_unrolled + r).
         (A single function returning all rows as a local matrix miscompiles on vulkan.)"""
         c = base
         inside = True
