@@ -5,6 +5,14 @@ Randles & Libersky (1996) mirror boundaries, as the seed uses them (its Fig. 4):
 * every fluid particle within 2h of a solid face, and inside that face's extent, gets a
   ghost mirrored in the face's plane: position 2 x_wall - x_i, normal velocity
   2 V_wall,n - u_i,n, tangential velocity u_i,t (free slip), and the density and mass of i;
+* as an option (boundary.plate_ghost_velocity = "plate") a plate ghost's normal velocity is
+  the plate's own, V_plate,n, as Adami, Hu & Adams (2012) take the wall velocity in the
+  continuity equation. The mirrored ghost of a fluid particle at rest under a plate that
+  starts to move at V approaches it at 2V, so the first layer is compressed at twice the
+  rate the plate imposes, and the impulsive contact rings (1.4-1.6x the acoustic pressure,
+  period about 8 dx/c0); with the plate's velocity it hardly rings, but the pressure rises
+  over a few dx/c0 instead of one or two. The tank's faces, which do not start impulsively,
+  keep the mirror (with their zero velocity the plateau under a piston sank by 7 %);
 * near a tank corner a particle also gets the ghost mirrored in both (in 3D, all three)
   faces: one ghost for every non-empty subset of the faces it is near;
 * the ghost set is chosen when the neighbour lists are built and each ghost follows its
@@ -31,6 +39,7 @@ class Boundaries:
         self.key_stride = key_stride(scene.dim)
         self.has_plate = scene.plate is not None
         self.hydrostatic_ghosts = scene.boundary.ghost_pressure == "hydrostatic"
+        self.mirror_plate_velocity = scene.boundary.plate_ghost_velocity == "mirror"
         self.reflect_depth = 0.5 * scene.resolution.dx  # deepest crossing repaired by reflection
         if self.has_plate:
             self.plate_centre = tuple(scene.plate_centre)
@@ -236,7 +245,10 @@ class Boundaries:
                         plane = lo[a] if ti.static(face % 2 == 0) else hi[a]
                         wall_velocity = -plate_speed if ti.static(a == self.dim - 1) else 0.0
                         g[a] = 2.0 * plane - x[a]
-                        v[a] = 2.0 * wall_velocity - u[a]
+                        if ti.static(self.mirror_plate_velocity):
+                            v[a] = 2.0 * wall_velocity - u[a]
+                        else:
+                            v[a] = wall_velocity
             if ti.static(park):
                 if not wanted:
                     g = ti.Vector.zero(self.p.real, self.dim) + PARKED

@@ -11,7 +11,8 @@ expected. `--set section.key=value` overrides go through the same checks.
     [fluid]       rho0, c0 (m/s, or "brennen"), aeration, gamma, viscosity, gravity, ...
     [plate]       optional: width, depth (3D), thickness, centre, gap, velocity, velocity_table
     [time]        end, cfl, shepard_every, scheme, verlet_euler_every
-    [boundary]    ghost_pressure ("copy" as the seed, or "hydrostatic")
+    [boundary]    ghost_pressure ("copy" as the seed, or "hydrostatic"), plate_ghost_velocity
+                  ("mirror" as the seed, or "plate")
     [limits]      blow-up detection: max_density_deviation, min_dt
     [output]      frame_every
     [[probes]]    name, position, on_plate
@@ -125,6 +126,9 @@ class Time:
 class Boundary:
     ghost_pressure: str = key("copy", doc="ghost pressure: the seed's copy, or copy plus the hydrostatic difference",
                               choices=("copy", "hydrostatic"))
+    plate_ghost_velocity: str = key("mirror", doc="normal velocity of the plate's ghosts: the seed's mirror "
+                                                  "2 V_plate - u, or the plate's own V_plate",
+                                    choices=("mirror", "plate"))
 
 
 @dataclass(frozen=True)

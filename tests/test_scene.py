@@ -265,6 +265,8 @@ BAD_OVERRIDES = [
     ("water-depth-at-height", ["tank.water_depth=1.3"], ["tank.water_depth", "1.3"]),
     ("water-depth-above-height", ["tank.water_depth=2.0"], ["tank.water_depth", "2.0"]),
     ("ghost-pressure-choice", ["boundary.ghost_pressure=mirror"], ["boundary.ghost_pressure", "'mirror'"]),
+    ("plate-ghost-velocity-choice", ["boundary.plate_ghost_velocity=wall"],
+     ["boundary.plate_ghost_velocity", "'wall'", "'mirror', 'plate'"]),
     ("shepard-negative", ["time.shepard_every=-1"], ["time.shepard_every", "-1"]),
     ("cfl-above-one", ["time.cfl=1.5"], ["time.cfl", "1.5"]),
     ("gamma-one", ["fluid.gamma=1"], ["fluid.gamma", "1"]),
