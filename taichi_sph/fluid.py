@@ -299,11 +299,12 @@ class FluidModel:
                 continuity += c
                 momentum += a
                 diffusion += d_i
-                if ti.static(owned):  # a ghost's sums are written too, and never read
-                    self.continuity_sum[j] = self.continuity_sum[j] + c
-                    self.momentum_sum[j] = self.momentum_sum[j] - a
-                    if ti.static(self.diffusion > 0):
-                        self.diffusion_sum[j] = self.diffusion_sum[j] + d_j
+                if ti.static(owned):
+                    if self.p.tag_s[j] == FLUID:
+                        self.continuity_sum[j] = self.continuity_sum[j] + c
+                        self.momentum_sum[j] = self.momentum_sum[j] - a
+                        if ti.static(self.diffusion > 0):
+                            self.diffusion_sum[j] = self.diffusion_sum[j] + d_j
         return continuity, momentum, diffusion
 
     @ti.func
@@ -359,9 +360,10 @@ class FluidModel:
                 w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
                 kernel_sum += w
                 volume_sum += w * self.p.inv_density_s[j]
-                if ti.static(owned):  # as in rate_sums: a ghost's sums are never read
-                    self.kernel_sum[j] = self.kernel_sum[j] + w
-                    self.volume_sum[j] = self.volume_sum[j] + w * inv_rho_i
+                if ti.static(owned):
+                    if self.p.tag_s[j] == FLUID:
+                        self.kernel_sum[j] = self.kernel_sum[j] + w
+                        self.volume_sum[j] = self.volume_sum[j] + w * inv_rho_i
         return kernel_sum, volume_sum
 
     @ti.func
