@@ -41,6 +41,10 @@ class Boundaries:
         self.hydrostatic_ghosts = scene.boundary.ghost_pressure == "hydrostatic"
         self.mirror_plate_velocity = scene.boundary.plate_ghost_velocity == "mirror"
         self.reflect_depth = 0.5 * scene.resolution.dx  # deepest crossing repaired by reflection
+        # how far inside a face a particle may have started a step and still count as having
+        # come in through it: the face's height is rounded to f32 (1e-3 h is far above that,
+        # as the probes' offset, and far below a plate's mid-plane)
+        self.face_slack = 1e-3 * scene.h
         if self.has_plate:
             self.plate_centre = tuple(scene.plate_centre)
             self.plate_half = tuple(scene.plate_half_size)
@@ -156,7 +160,8 @@ class Boundaries:
         The face is the one the particle was outside of before the step (the plate then stood
         plate_speed dt higher), not the nearest one: in a plate thinner than the kernel support
         a particle past the mid-plane is nearer the far face, and pushing it out there would
-        let water through the plate. A particle already inside before the step is a failure."""
+        let water through the plate. A particle already inside before the step (deeper than
+        `face_slack`) is a failure. lo, hi: the plate's box after the step."""
         too_far = False
         if self.inside_plate(x, lo, hi):
             nearest = self.reflect_depth * 2.0 + 1.0
@@ -165,7 +170,11 @@ class Boundaries:
                 a = ti.static(f // 2)
                 rise = plate_speed * dt if ti.static(a == self.dim - 1) else 0.0
                 depth = x[a] - lo[a] if ti.static(f % 2 == 0) else hi[a] - x[a]
-                came_in = x_old[a] <= lo[a] + rise if ti.static(f % 2 == 0) else x_old[a] >= hi[a] + rise
+                came_in = False
+                if ti.static(f % 2 == 0):
+                    came_in = x_old[a] <= lo[a] + rise + self.face_slack
+                else:
+                    came_in = x_old[a] >= hi[a] + rise - self.face_slack
                 if came_in and depth < nearest:
                     nearest = depth
                     face = f

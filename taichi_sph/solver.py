@@ -291,7 +291,10 @@ class Simulation:
     def integrate(self, plate_bottom, plate_speed, euler_step):
         p = self.particles
         dt = self.dt_field[None]
-        lo, hi = self.fluid.plate_box_or_empty(plate_bottom)
+        # the plate where it stands after the step, as keep_out_of_plate expects: with the box
+        # of the step's start, a particle that stays within plate_speed dt under the face
+        # (riding with the plate) sits inside the moved plate unseen until it is too deep
+        lo, hi = self.fluid.plate_box_or_empty(plate_bottom - plate_speed * dt)
         for i in range(p.n_fluid):
             if p.tag[i] == FLUID:
                 u0 = p.velocity[i]

@@ -72,6 +72,29 @@ def test_particle_inside_the_plate_is_reported(cpu):
     assert "entered the plate" in str(err.value) and "particle 5" in str(err.value)
 
 
+@pytest.mark.parametrize("start_below", [2e-5, -1e-6])
+def test_particle_riding_under_the_plate_is_kept_out_of_it(cpu, start_below):
+    """A particle just under the plate's face (start_below m; -1e-6: a hair inside it, as
+    f32 rounding leaves a particle riding on the face) that falls slower than the plate ends
+    the step under the plate's new face, reflected with the plate's velocity: it is neither
+    left inside the moved plate nor reported as having entered it."""
+    s = scene.load(SCENES / "plate2d.toml", ["resolution.dx=0.04"])
+    sim = Simulation(s)
+    state = sim.state()
+    bottom, speed, _ = sim.plate_motion(0.0)
+    k = int(np.argmin(np.abs(state["position"][:, 0] - s.plate_centre[0]) + np.abs(state["position"][:, -1] - bottom)))
+    state["position"][k, -1] = bottom - start_below
+    state["velocity"][k] = (0.0, -0.5 * speed)  # the plate falls at `speed`: it catches the particle up
+    sim.set_state(state["position"], state["velocity"], state["density"], state["tag"], time=0.0, step=0)
+    dt = sim.step().dt
+    assert 0.5 * speed * dt > start_below  # the plate overtakes it within the step
+    new_bottom, _, _ = sim.plate_motion(sim.time)
+    z = sim.particles.position.to_numpy()[k, -1]
+    u = sim.particles.velocity.to_numpy()[k, -1]
+    assert z < new_bottom
+    assert u < -speed  # reflected off a face moving down at `speed`: 2 (-speed) - u
+
+
 def test_killed_run_leaves_a_readable_file(tmp_path):
     out = tmp_path / "killed.h5"
     proc = start("run", str(SCENES / "plate2d.toml"), *COARSE, "--set", "time.end=1.0",
