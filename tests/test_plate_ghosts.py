@@ -53,7 +53,7 @@ def piston_plate_pressure(rule):
 
 
 def test_the_plates_velocity_removes_the_ringing_that_the_mirror_makes(cpu):
-    s, t, mirror = piston_plate_pressure("mirror")
+    s, _, mirror = piston_plate_pressure("mirror")
     _, t_plate, plate = piston_plate_pressure("plate")
     settled = t_plate > 0.125 * s.time.end  # after the rise (about 8 dx / c0 = 1.6 ms here)
     assert mirror.max() > 1.3
