@@ -153,28 +153,27 @@ class Boundaries:
         return x, u, too_far
 
     @ti.func
-    def keep_out_of_plate(self, x_old, x, u, lo, hi, plate_speed, dt):
+    def keep_out_of_plate(self, x_old, x, u, lo_old, hi_old, lo, hi, plate_speed):
         """Reflect a particle a hair inside the plate back out through the face it came in by,
-        with the face's velocity; returns (x, u, entered_too_far).
+        with the face's velocity; returns (x, u, entered_too_far). x_old and the box
+        lo_old, hi_old: before the step; x and lo, hi: after it.
 
-        The face is the one the particle was outside of before the step (the plate then stood
-        plate_speed dt higher), not the nearest one: in a plate thinner than the kernel support
-        a particle past the mid-plane is nearer the far face, and pushing it out there would
-        let water through the plate. A particle already inside before the step (deeper than
-        `face_slack`) is a failure. lo, hi: the plate's box after the step."""
+        The face is the one the particle was outside of before the step, not the nearest one:
+        in a plate thinner than the kernel support a particle past the mid-plane is nearer the
+        far face, and pushing it out there would let water through the plate. A particle
+        already inside before the step (deeper than `face_slack`) is a failure."""
         too_far = False
         if self.inside_plate(x, lo, hi):
             nearest = self.reflect_depth * 2.0 + 1.0
             face = -1
             for f in ti.static(range(2 * self.dim)):
                 a = ti.static(f // 2)
-                rise = plate_speed * dt if ti.static(a == self.dim - 1) else 0.0
                 depth = x[a] - lo[a] if ti.static(f % 2 == 0) else hi[a] - x[a]
                 came_in = False
                 if ti.static(f % 2 == 0):
-                    came_in = x_old[a] <= lo[a] + rise + self.face_slack
+                    came_in = x_old[a] <= lo_old[a] + self.face_slack
                 else:
-                    came_in = x_old[a] >= hi[a] + rise - self.face_slack
+                    came_in = x_old[a] >= hi_old[a] - self.face_slack
                 if came_in and depth < nearest:
                     nearest = depth
                     face = f

@@ -291,9 +291,10 @@ class Simulation:
     def integrate(self, plate_bottom, plate_speed, euler_step):
         p = self.particles
         dt = self.dt_field[None]
-        # the plate where it stands after the step, as keep_out_of_plate expects: with the box
-        # of the step's start, a particle that stays within plate_speed dt under the face
-        # (riding with the plate) sits inside the moved plate unseen until it is too deep
+        # the plate before and after the step (keep_out_of_plate): checked against the box of
+        # the step's start only, a particle that stays within plate_speed dt under the face
+        # (riding with the plate) would sit inside the moved plate unseen until too deep
+        lo_old, hi_old = self.fluid.plate_box_or_empty(plate_bottom)
         lo, hi = self.fluid.plate_box_or_empty(plate_bottom - plate_speed * dt)
         for i in range(p.n_fluid):
             if p.tag[i] == FLUID:
@@ -322,7 +323,8 @@ class Simulation:
                     if through:
                         self.flag(THROUGH_WALL, i)
                     if ti.static(self.has_plate):
-                        x, u1, entered = self.boundaries.keep_out_of_plate(p.position[i], x, u1, lo, hi, plate_speed, dt)
+                        x, u1, entered = self.boundaries.keep_out_of_plate(p.position[i], x, u1, lo_old, hi_old,
+                                                                           lo, hi, plate_speed)
                         if entered:
                             self.flag(INSIDE_PLATE, i)
                     if x[self.dim - 1] > self.domain_top:  # splash out of the domain: retire it
