@@ -53,9 +53,11 @@ class BenchResult:
     host_peak_rss_mb: float = 0.0
     device_field_mb: float = 0.0
     device_bytes_per_particle: float = 0.0
+    cpus_kept_awake: int = 0  # spinners that ran during the timing (awake.py)
 
     def lines(self) -> list[str]:
-        out = [f"case {self.case} on {self.arch} ({self.arch_started}), f{self.fp}, dx = {self.dx:g} m",
+        awake = f"; {self.cpus_kept_awake} idle CPUs kept awake" if self.cpus_kept_awake else ""
+        out = [f"case {self.case} on {self.arch} ({self.arch_started}), f{self.fp}, dx = {self.dx:g} m{awake}",
                f"  particles: {self.fluid} fluid, {self.ghosts} ghosts; {self.mean_neighbours:.1f} neighbours each",
                f"  neighbour lists: skin {self.skin_over_dx:g} dx, rebuilt every {self.steps_per_list_build:.1f} steps",
                f"  compile {self.compile_s:.2f} s, {self.warmup_steps} warm-up steps; "
@@ -91,7 +93,7 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
     """Benchmark `case` on the current backend (call backend.init first)."""
     import taichi as ti
 
-    from . import backend, scene as scene_mod
+    from . import awake, backend, scene as scene_mod
     from .solver import Simulation
 
     if steps < 1 or warmup < 1:
@@ -178,7 +180,8 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
         fastest_block_particle_steps_per_s=counts["fluid"] / fastest, phase_s={**per_step, "output": output},
         phase_total_s=sum(per_step.values()) + output, phased_step_s=phased_wall / steps + output,
         host_peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-        device_field_mb=field_bytes / 2 ** 20, device_bytes_per_particle=field_bytes / counts["fluid"])
+        device_field_mb=field_bytes / 2 ** 20, device_bytes_per_particle=field_bytes / counts["fluid"],
+        cpus_kept_awake=awake.running())
 
 
 def _step(sim, timer=None):

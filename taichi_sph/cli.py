@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from . import __version__
+from . import __version__, awake
 from .errors import UsageError
 from .render import commands as render_commands
 
@@ -29,6 +29,7 @@ def _parser() -> argparse.ArgumentParser:
     def backend_args(q):
         q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
         q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
+        awake.add_option(q)
 
     run = sub.add_parser("run", help="simulate a scene and write an HDF5 file")
     run.add_argument("scene", nargs="?", help="scene TOML file (not needed with --resume)")
@@ -101,7 +102,7 @@ def cmd_run(args) -> int:
         scene = scene_mod.load(args.scene, overrides)
         out = Path(args.out) if args.out else Path("renders") / f"{scene.info.name}.h5"
         check_writable(out, args.force)
-    backend.init(arch, fp)
+    awake.start_backend(arch, fp, args.keep_awake)
     from .solver import Simulation
 
     sim = Simulation(scene)
@@ -163,13 +164,12 @@ def cmd_report(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from . import backend
     from .bench import as_dict, run_bench
     from .io import to_json
 
     if args.dx is not None and not args.dx > 0:
         raise UsageError(f"--dx {args.dx}: expected a positive spacing in metres")
-    backend.init(args.arch, _fp(args.fp))
+    awake.start_backend(args.arch, _fp(args.fp), args.keep_awake)
     result = run_bench(args.case, dx=args.dx, steps=args.steps, warmup=args.warmup, overrides=args.set)
     print(to_json(as_dict(result)) if args.json else "\n".join(result.lines()))
     return 0

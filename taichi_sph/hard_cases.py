@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import analysis, backend, scene as scene_mod
+from . import analysis, awake, backend, scene as scene_mod
 from .errors import UsageError
 
 SCENE_DIR = Path(__file__).resolve().parents[1] / "scenes"
@@ -268,6 +268,7 @@ def add_parser(subparsers) -> None:
     q.add_argument("--only", nargs="+", metavar="NAME", help=f"run only these: {', '.join(CASES)}")
     q.add_argument("--out", default="renders/hard_cases", help="folder for hard_cases.md and .json")
     q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
+    awake.add_option(q)
 
 
 def cmd_hard_cases(args) -> int:
@@ -281,7 +282,7 @@ def cmd_hard_cases(args) -> int:
         CASES[n].load(args.dx)  # every scene variant validated before anything runs
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    backend.init(args.arch, 32)
+    awake.start_backend(args.arch, 32, args.keep_awake)
     outcomes = []
     for n in names:
         o = CASES[n].run(args.dx)

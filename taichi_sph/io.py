@@ -24,7 +24,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__
+from . import __version__, awake
 
 
 class OutputError(RuntimeError):
@@ -88,6 +88,7 @@ class Recorder:
         f.attrs["arch"] = sim.backend.arch
         f.attrs["arch_started"] = sim.backend.started
         f.attrs["fp"] = sim.backend.fp
+        f.attrs["cpus_kept_awake"] = awake.running()  # the wall time depends on it (awake.py)
         f.attrs["dim"] = s.dim
         for k, v in s.derived().items():
             f.attrs[k] = v

@@ -17,6 +17,7 @@ from typing import Callable
 
 import numpy as np
 
+from . import awake
 from .io import Recorder
 from .solver import BlowUp, Simulation
 
@@ -39,13 +40,15 @@ class Summary:
     particle_steps_per_s: float
     peaks: dict[str, tuple[float, float]] = field(default_factory=dict)  # name -> (Pa, s)
     status: str = "complete"
+    cpus_kept_awake: int = 0  # spinners that ran (awake.py)
 
     def lines(self) -> list[str]:
         out = [f"{self.scene}: {self.status}, {self.steps} steps to t = {self.simulated_time:.6g} s",
                f"  particles: {self.fluid} fluid, {self.ghosts} ghosts at the end, {self.retired} retired",
                f"  wall time {self.wall_time:.2f} s (+ {self.compile_time:.2f} s compiling), "
                f"{self.steps / max(self.wall_time, 1e-9):.1f} steps/s, "
-               f"{self.particle_steps_per_s:.3g} particle-steps/s"]
+               f"{self.particle_steps_per_s:.3g} particle-steps/s"
+               + (f" ({self.cpus_kept_awake} idle CPUs kept awake)" if self.cpus_kept_awake else "")]
         for name, (p, t) in self.peaks.items():
             out.append(f"  peak {name}: {p / 1e5:.3f} bar ({p:.4g} Pa) at t = {t:.6g} s")
         out.append(f"  output: {self.out}")
@@ -173,7 +176,7 @@ def run(scene, out: str | Path, *, force: bool = False, resume: bool = False, pr
                       retired=counts["retired"], steps=steps, simulated_time=sim.time, wall_time=wall,
                       compile_time=compile_time,
                       particle_steps_per_s=counts["fluid"] * max(steps - 1, 0) / max(wall, 1e-9),
-                      peaks=peaks, status=status)
+                      peaks=peaks, status=status, cpus_kept_awake=awake.running())
     recorder.close(status, steps=sim.step_count, wall_time=wall, particle_steps_per_s=summary.particle_steps_per_s,
                    retired=counts["retired"])
     return summary

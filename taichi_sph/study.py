@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import analysis
+from . import analysis, awake
 from .errors import UsageError
 
 CASES = ("piston", "plate")
@@ -373,18 +373,17 @@ def add_parser(subparsers) -> None:
                    help="override a scene key in every run (repeatable)")
     q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
     q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
+    awake.add_option(q)
 
 
 def cmd_study(args) -> int:
-    from . import backend
-
     if args.fp not in ("32", "64"):
         raise UsageError(f"--fp {args.fp}: expected 32 or 64")
     specs = specs_from_args(args)
     out_dir = Path(args.out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"OUT_DIR {out_dir}: exists and is not a directory")
-    be = backend.init(args.arch, int(args.fp))
+    be = awake.start_backend(args.arch, int(args.fp), args.keep_awake)
 
     def line(r):
         print(f"{r['case']:>6} dx {r['dx']:<6g} h/dx {r['h_over_dx']:<4g} c0 {r['c0']:<6g} "

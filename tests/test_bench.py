@@ -12,7 +12,7 @@ FIELDS = ("case", "arch", "fp", "dx", "fluid", "ghosts", "mean_neighbours", "ste
           "steps_per_s", "particle_steps_per_s", "fastest_block_step_s", "fastest_block_particle_steps_per_s",
           "skin_over_dx", "steps_per_list_build",
           "phase_s", "phase_total_s", "phased_step_s",
-          "host_peak_rss_mb", "device_field_mb", "device_bytes_per_particle")
+          "host_peak_rss_mb", "device_field_mb", "device_bytes_per_particle", "cpus_kept_awake")
 
 
 def test_bench_json_has_every_field_and_phases_add_up():
@@ -24,6 +24,8 @@ def test_bench_json_has_every_field_and_phases_add_up():
     for name in FIELDS:
         assert name in result, name
     assert result["fluid"] == 150 * 25 and result["ghosts"] > 0
+    from taichi_sph import awake  # --keep-awake auto: spinners on a virtual machine only
+    assert result["cpus_kept_awake"] == (awake.cpu_count() if awake.wanted("auto", True) else 0)
     assert result["particle_steps_per_s"] > 0 and result["steps"] == 30
     # --warmup 5 is extended until a fused and a split step have run the Shepard filter
     # (every 10 steps: steps 10 and 20), so no kernel compiles inside the timing
