@@ -10,9 +10,10 @@ arithmetic took as long on two threads as on one, and the whole step used 1.02 C
 
 A CPU that is never idle is never halted. `start` runs one spinning process per CPU at the
 idle scheduling class (SCHED_IDLE on Linux, else the lowest nice level): it runs only when
-nothing else wants that CPU, so a waking worker takes the CPU at once, and it gives back
-nothing the solver wanted. The price is power: every CPU stays busy for the whole run, so
-it is off on bare metal unless asked for.
+nothing else wants that CPU, so a waking worker takes the CPU at once, and it takes
+nothing the solver wants. The price is power: every CPU stays busy for the whole run, so
+it is off on bare metal unless asked for. It gains most where loops are short (the seed's
+60,000 particles: 1.3-1.9x here) and nothing where they are long (240,000: README, Speed).
 
 Modes (`--keep-awake`, default $TAICHI_SPH_KEEP_AWAKE, else "auto"): "auto" (on for the cpu
 backend on a virtual machine, i.e. when /proc/cpuinfo has the "hypervisor" flag), "on",
