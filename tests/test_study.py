@@ -68,7 +68,7 @@ def test_plate_reference_is_the_experiments_p2_peak():
 
 def _args(**kw):
     base = dict(out_dir="unused", dx="0.04", cases="piston", h_over_dx=None, c0=None, end=None, set=[],
-                arch="cpu", fp="32")
+                arch="cpu", fp="32", keep_awake="off")
     base.update(kw)
     return argparse.Namespace(**base)
 
