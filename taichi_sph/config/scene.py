@@ -114,6 +114,29 @@ class Fluid:
     gas_density: float = key(1.2, doc="air density in Brennen's aerated sound speed (kg/m^3)", gt=0)
     water_sound_speed: float = key(1480.0, doc='sound speed of pure water, used by c0 = "brennen" at aeration 0 '
                                                 '(m/s)', gt=0)
+    initial_speed: float = key(0.0, doc="downward speed of the whole water body at t = 0 (m/s; the gas piston's "
+                                        "column), the air at rest", ge=0)
+
+
+@dataclass(frozen=True)
+class Air:
+    model: str = key("none", doc="the air phase: 'none' (single-phase water, every scene without [air]) or "
+                                 "'particles' (air as SPH particles of its own, sph/air.py)",
+                     choices=("none", "particles"))
+    layer: float = key(0.0, doc="thickness of the air region (m): above the still surface (side = 'above') or "
+                                "between the floor and the water (side = 'below', the gas piston)", ge=0)
+    side: str = key("above", doc="where the air region lies: 'above' the still surface, or 'below' the water, "
+                                 "whose column (tank.water_depth long) then starts on top of the layer",
+                    choices=("above", "below"))
+    width: float | None = key(None, doc="horizontal extent of the air region along x (and y in 3D), centred on "
+                                        "the plate (or the tank); default the whole tank", gt=0)
+    rho0: float = key(1.2, doc="air density at the atmosphere's pressure (kg/m^3)", gt=0)
+    pressure: float = key(101325.0, doc="the atmosphere's (absolute) pressure p0 (Pa): the air's gauge 0", gt=0)
+    gamma: float = key(1.4, doc="the air's adiabatic exponent: p = p0 ((rho / rho0)^gamma - 1) gauge", gt=1)
+    viscosity: float = key(1.8e-5, doc="the air's dynamic viscosity (Pa s)", ge=0)
+    max_compression: float = key(10.0, doc="the largest density ratio rho / rho0 the air's neighbour lists make room "
+                                           "for (a particle's neighbours grow with it; a fuller list stops the run)",
+                                 ge=1.0, le=100.0)
 
 
 @dataclass(frozen=True)
@@ -214,9 +237,9 @@ class Numerics:
 
 SECTIONS: dict[str, type] = {
     "scene": SceneInfo, "tank": Tank, "resolution": Resolution, "fluid": Fluid, "plate": Plate,
-    "time": Time, "boundary": Boundary, "limits": Limits, "output": Output, "numerics": Numerics,
+    "time": Time, "boundary": Boundary, "limits": Limits, "output": Output, "numerics": Numerics, "air": Air,
 }
-OPTIONAL_SECTIONS = {"plate", "boundary", "limits", "output", "numerics"}
+OPTIONAL_SECTIONS = {"plate", "boundary", "limits", "output", "numerics", "air"}
 
 
 def brennen_sound_speed(alpha: float, p: float, k: float = 1.0, rho_liquid: float = 1000.0,
@@ -257,6 +280,7 @@ class Scene:
     output: Output
     probes: tuple[Probe, ...]
     numerics: Numerics = Numerics()
+    air: Air | None = None
     text: str = ""
     source: str = "<scene>"
     velocity_table: VelocityTable | None = None
@@ -316,8 +340,55 @@ class Scene:
         return tuple(s / n for s, n in zip(sizes, self.lattice_counts))
 
     @functools.cached_property
-    def n_fluid(self) -> int:
+    def n_water(self) -> int:
         return len(self.fluid_lattice())
+
+    @functools.cached_property
+    def n_fluid(self) -> int:
+        """Every particle of the fluid phases: the water's, then the air's (slots n_water on)."""
+        return self.n_water + (len(self.air_lattice()) if self.air is not None else 0)
+
+    @property
+    def water_base(self) -> float:
+        """Height of the water's bottom: the floor, or the top of an air layer beneath it."""
+        return self.air.layer if self.air is not None and self.air.side == "below" else 0.0
+
+    @property
+    def water_surface(self) -> float:
+        """Height of the still surface (tank.water_depth above the water's base)."""
+        return self.water_base + self.tank.water_depth if self.water_base else self.tank.water_depth
+
+    def air_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper corners of the initial air region (scene with [air])."""
+        assert self.air is not None
+        a = self.air
+        centre = np.array(self.plate_centre if self.plate is not None else tuple(e / 2 for e in self.tank_extent))
+        half = np.array(self.tank_extent) / 2 if a.width is None else np.full(self.dim - 1, a.width / 2)
+        lo = np.append(np.maximum(centre - half, 0.0), 0.0 if a.side == "below" else self.water_surface)
+        hi = np.append(np.minimum(centre + half, self.tank_extent), a.layer if a.side == "below"
+                       else self.water_surface + a.layer)
+        return lo, hi
+
+    def air_lattice(self) -> np.ndarray:
+        """Initial air positions, (n_air, dim): the air box on a lattice of spacing dx (x fastest),
+        less the sites within dx/2 of the plate."""
+        lo, hi = self.air_box()
+        counts = [max(1, round((b - a) / self.resolution.dx)) for a, b in zip(lo, hi)]
+        axes = [a + (np.arange(n) + 0.5) * (b - a) / n for a, b, n in zip(lo, hi, counts)]
+        grids = np.meshgrid(*axes, indexing="ij")
+        pos = np.stack([g.ravel(order="F") for g in grids], axis=1)
+        if self.plate is not None:
+            centre = np.array(self.plate_centre + (self.plate_bottom0 + self.plate.thickness / 2,))
+            reach = np.array(self.plate_half_size) + self.resolution.dx / 2
+            pos = pos[~np.all(np.abs(pos - centre) < reach, axis=1)]
+        return pos
+
+    @property
+    def air_particle_mass(self) -> float:
+        """Each air particle's mass: rho0_air times its lattice cell."""
+        lo, hi = self.air_box()
+        counts = [max(1, round((b - a) / self.resolution.dx)) for a, b in zip(lo, hi)]
+        return self.air.rho0 * float(np.prod([(b - a) / n for a, b, n in zip(lo, hi, counts)]))
 
     @property
     def particle_mass(self) -> float:
@@ -343,7 +414,7 @@ class Scene:
     @property
     def plate_bottom0(self) -> float:
         assert self.plate is not None
-        return self.tank.water_depth + self.plate.gap
+        return self.water_surface + self.plate.gap
 
     @property
     def largest_plate_speed(self) -> float:
@@ -396,13 +467,16 @@ class Scene:
     def fluid_lattice(self) -> np.ndarray:
         """Initial fluid positions, (n_fluid, dim): a block of cells centred on the lattice, x fastest,
         filling the still water's extent (water_extent: the whole floor unless tank.water_length
-        or water_width leave some dry) from the walls at 0 up to tank.water_depth.
+        or water_width leave some dry) from the walls at 0 up to tank.water_depth (above the
+        water's base: the floor, or an air layer beneath it).
 
         A submerged plate (negative gap) displaces the lattice sites within dx/2 of its box, so
         that no particle starts inside it or closer to a face than the lattice spacing allows."""
         axes = [(np.arange(n) + 0.5) * s for n, s in zip(self.lattice_counts, self.lattice_spacing)]
         grids = np.meshgrid(*axes, indexing="ij")
         pos = np.stack([g.ravel(order="F") for g in grids], axis=1)
+        if self.water_base:  # the column stands on an air layer (the gas piston)
+            pos[:, -1] += self.water_base
         if self.plate is not None and self.plate.gap < 0:
             centre = np.array(self.plate_centre + (self.plate_bottom0 + self.plate.thickness / 2,))
             reach = np.array(self.plate_half_size) + self.resolution.dx / 2
@@ -580,7 +654,7 @@ def from_dict(raw: dict, overrides: list[str] = (), *, text: str = "", source: s
         if name in raw:
             parts[name] = _build(cls, name, raw[name])
         elif name in OPTIONAL_SECTIONS:
-            parts[name] = None if name == "plate" else cls()
+            parts[name] = None if name in ("plate", "air") else cls()
         else:
             raise SceneError(f"[{name}]: missing section")
     probes_raw = raw.get("probes", [])
@@ -596,7 +670,7 @@ def from_dict(raw: dict, overrides: list[str] = (), *, text: str = "", source: s
     scene = Scene(info=parts["scene"], tank=parts["tank"], resolution=parts["resolution"], fluid=parts["fluid"],
                   plate=plate, time=parts["time"], boundary=parts["boundary"], limits=parts["limits"],
                   output=parts["output"], probes=probes, numerics=parts["numerics"], text=text, source=source,
-                  velocity_table=table)
+                  velocity_table=table, air=parts["air"] if parts["air"] and parts["air"].model != "none" else None)
     _check_geometry(scene)
     return scene
 
@@ -715,6 +789,45 @@ def _check_water_under_plate(s: Scene) -> None:
                          f"a dam break on a dry floor")
 
 
+def _check_air(s: Scene) -> None:
+    """An air region (air.model = 'particles'): thick enough for the resolution, inside the
+    domain, and around the plate when there is one (the cushion forms under it)."""
+    a = s.air
+    if a.layer < 4 * s.h:
+        raise SceneError(f"air.layer = {a.layer!r}: the air region must span at least two kernel supports (4 h = "
+                         f"{4 * s.h:g} m at resolution.dx = {s.resolution.dx!r}); expected air.layer >= {4 * s.h:g}")
+    if a.width is not None and a.width < 4 * s.h:
+        raise SceneError(f"air.width = {a.width!r}: expected at least two kernel supports, 4 h = {4 * s.h:g} m")
+    lo, hi = s.air_box()
+    if a.side == "above" and hi[-1] > s.tank.height:
+        raise SceneError(f"air.layer = {a.layer!r}: the air would reach {hi[-1]:g} m (the still surface at "
+                         f"{s.water_surface:g} m plus the layer), above tank.height = {s.tank.height!r}")
+    if s.fluid.min_pressure is not None and s.fluid.min_pressure < -a.pressure:
+        raise SceneError(f"fluid.min_pressure = {s.fluid.min_pressure!r}: with air the water's gauge pressure "
+                         f"cannot fall below the vacuum, -air.pressure = {-a.pressure:g} Pa")
+    if s.plate is None:
+        return
+    if a.side == "below":
+        raise SceneError("air.side = 'below' does not combine with [plate]: an air layer under the water is the "
+                         "gas piston's; a plate meets the air above the surface (air.side = 'above')")
+    plate_lo = np.append(np.array(s.plate_centre) - np.array(s.plate_half_size[:-1]), s.plate_bottom0)
+    plate_hi = np.append(np.array(s.plate_centre) + np.array(s.plate_half_size[:-1]),
+                         s.plate_bottom0 + s.plate.thickness)
+    margin = 2 * s.h
+    for axis in range(s.dim - 1):
+        if plate_lo[axis] - margin < lo[axis] - 1e-12 and lo[axis] > 0 or \
+                plate_hi[axis] + margin > hi[axis] + 1e-12 and hi[axis] < s.tank_extent[axis]:
+            raise SceneError(f"air.width = {a.width!r}: the air region spans {'xy'[axis]} = [{lo[axis]:g}, "
+                             f"{hi[axis]:g}] m and misses part of the plate ({plate_lo[axis]:g} to {plate_hi[axis]:g} "
+                             f"m) and its kernel support (2 h = {margin:g} m); expected air.width >= "
+                             f"{plate_hi[axis] - plate_lo[axis] + 2 * margin:g}")
+    if s.plate.gap < 0 or plate_hi[-1] + margin > hi[-1]:
+        raise SceneError(f"air.layer = {a.layer!r}: the air region ({lo[-1]:g} to {hi[-1]:g} m) misses the plate, "
+                         f"which starts at {plate_lo[-1]:g} to {plate_hi[-1]:g} m (plate.gap = {s.plate.gap!r}); "
+                         f"expected plate.gap >= 0 and air.layer >= plate.gap + plate.thickness + 2 h = "
+                         f"{s.plate.gap + s.plate.thickness + margin:g}")
+
+
 def _check_geometry(s: Scene) -> None:
     """Relations between keys that no single key's range can express."""
     d = s.dim
@@ -722,8 +835,9 @@ def _check_geometry(s: Scene) -> None:
         raise SceneError("tank.width: missing; a 3D scene (scene.dim = 3) needs the tank width along y (m)")
     if d == 2 and s.tank.width is not None:
         raise SceneError(f"tank.width = {s.tank.width!r}: only 3D scenes have a width; remove it or set scene.dim = 3")
-    if s.tank.water_depth >= s.tank.height:
-        raise SceneError(f"tank.water_depth = {s.tank.water_depth!r}: expected below tank.height = {s.tank.height!r}")
+    if s.water_surface >= s.tank.height:
+        raise SceneError(f"tank.water_depth = {s.tank.water_depth!r}: expected below tank.height = {s.tank.height!r}"
+                         + (f" less the air layer beneath it (air.layer = {s.air.layer!r})" if s.water_base else ""))
     _check_water_extent(s)
     # the water's sizes, each under the key that set it: a dry floor is no constraint on dx
     given = (s.tank.water_length, s.tank.water_width)
@@ -791,6 +905,8 @@ def _check_geometry(s: Scene) -> None:
             raise SceneError(f"plate.gap = {p.gap!r}: the plate top ({top:g} m: tank.water_depth + plate.gap + "
                              f"plate.thickness) plus the kernel support (2 h = 2 resolution.h_over_dx resolution.dx = "
                              f"{2 * s.h:g} m) must stay below tank.height = {s.tank.height!r}")
+    if s.air is not None:
+        _check_air(s)
     b = s.boundary
     if s.time.scheme == "verlet":
         # the leapfrog in time, u^{n+1} = u^{n-1} + 2 a^n dt, grows a parasitic mode under a force

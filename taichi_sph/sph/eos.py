@@ -52,9 +52,10 @@ def density_np(p, rho0: float, c0: float, gamma: float):
 
 
 def hydrostatic_density(scene, height: np.ndarray) -> np.ndarray:
-    """Densities for p = rho0 g (H - z), so that a still tank starts in equilibrium (§3)."""
+    """Densities for p = rho0 g (H - z), H the still surface, so that a still tank starts in
+    equilibrium (§3)."""
     f = scene.fluid
-    return density_np(f.rho0 * f.gravity * (scene.tank.water_depth - height), f.rho0, scene.c0, f.gamma)
+    return density_np(f.rho0 * f.gravity * (scene.water_surface - height), f.rho0, scene.c0, f.gamma)
 
 
 def min_density(scene) -> float:

@@ -126,6 +126,23 @@ class FluidModel:
         b, b_over_rho0 = self.acoustic.tait_b[None], self.acoustic.tait_b_over_rho0[None]
         return eos.pressure(rho, self.rho0, b, b_over_rho0, self.gamma)
 
+    # the integrators' hooks for fluid slot i at density rho (per phase in air.TwoPhaseFluid)
+    @ti.func
+    def particle_pressure(self, i, rho):
+        return self.pressure(rho)
+
+    @ti.func
+    def density_out_of_band(self, i, rho, band):
+        """health.DENSITY: |rho / rho0 - 1| > band."""
+        return ti.abs(rho / self.rho0 - 1.0) > band
+
+    @ti.func
+    def floor_density(self, i, rho):
+        """The cavitation floor (Eq. 10.1) where the scene has one."""
+        if ti.static(self.pressure_floor):
+            rho = ti.max(rho, self.acoustic.min_density[None])
+        return rho
+
     @ti.func
     def gravity_vector(self):
         g = ti.Vector.zero(self.p.real, self.dim)
@@ -182,16 +199,16 @@ class FluidModel:
                         p += rho * (wall_accel - self.gravity) * dz  # Eq. 8.4
                 if ti.static(self.riemann_plate):
                     if tag >= PLATE_GHOST:
-                        p = self.riemann_ghost_pressure(i, s, rho, p, self.mirror_plate)
+                        p = self.riemann_ghost_pressure(i, s, rho, p, self.mirror_plate, self.acoustic.c0[None])
                 if ti.static(self.riemann_tank):
                     if tag == TANK_GHOST:  # the tank's ghosts always carry the mirror
-                        p = self.riemann_ghost_pressure(i, s, rho, p, True)
+                        p = self.riemann_ghost_pressure(i, s, rho, p, True, self.acoustic.c0[None])
                 self.p.density_s[k] = rho
                 self.p.inv_density_s[k] = 1.0 / rho
                 self.p.pressure_s[k] = p
 
     @ti.func
-    def riemann_ghost_pressure(self, ghost, source, rho, p, mirrored: ti.template()):
+    def riemann_ghost_pressure(self, ghost, source, rho, p, mirrored: ti.template(), c0):
         """A plate ghost's pressure 2 p* - p, so that the pair (p + p_ghost) / 2 is p*, the
         wall pressure of the one-sided acoustic Riemann problem between the source and the
         plate: p* = p + rho c0 w, w = (V_wall - u) . e the speed at which the wall approaches
@@ -199,7 +216,7 @@ class FluidModel:
         p* is rho c0 V at once, where a copied pressure waits for the first layer to be
         compressed; once the water moves with the plate, w = 0 and p* = p. With the mirrored
         ghost velocity in the continuity equation this is the wall of Zhang, Hu & Adams (2017).
-        p* is held at the cavitation floor where there is one."""
+        p* is held at the cavitation floor where there is one. c0 is the source's sound speed."""
         e = self.p.position[source] - self.p.position[ghost]
         r = e.norm()
         wall = p
@@ -209,7 +226,7 @@ class FluidModel:
             w = (self.p.velocity[ghost] - self.p.velocity[source]).dot(e) / r
             if ti.static(mirrored):
                 w *= 0.5
-            wall = p + rho * self.acoustic.c0[None] * w
+            wall = p + rho * c0 * w
         if ti.static(self.pressure_floor):
             wall = ti.max(wall, self.min_pressure)
         return 2.0 * wall - p

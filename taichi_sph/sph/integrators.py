@@ -116,7 +116,6 @@ class TimeStepper:
         self.acoustic = fluid.acoustic  # c0 and PRESSURE_FACTOR rho0 c0, written by the host
         self.min_dt = scene.limits.min_dt
         self.max_density_deviation = scene.limits.max_density_deviation
-        self.rho0 = scene.fluid.rho0
         # the pressure health check (health.PRESSURE): its plate-speed and hydrostatic parts; the
         # speed in a field, not a compile-time constant, so that cases differing only in the
         # plate's speed share their compiled kernels (a sweep over velocities compiles once)
@@ -192,8 +191,7 @@ class TimeStepper:
                 self.density_n[i] = p.density[i]
                 x, u, rho = symplectic_predict(p.position[i], p.velocity[i], p.density[i],
                                                p.acceleration[i], p.density_rate[i], half)
-                if ti.static(self.fluid.pressure_floor):
-                    rho = ti.max(rho, self.acoustic.min_density[None])
+                rho = self.fluid.floor_density(i, rho)
                 p.position[i] = x
                 p.velocity[i] = u
                 p.density[i] = rho
@@ -217,16 +215,15 @@ class TimeStepper:
         """Particle i's new state, after the cavitation floor and the health checks (§13): kept
         out of the walls and the plate, retired above the domain, stored."""
         p = self.particles
-        if ti.static(self.fluid.pressure_floor):
-            rho = ti.max(rho, self.acoustic.min_density[None])  # Eq. 10.1
+        rho = self.fluid.floor_density(i, rho)  # Eq. 10.1
         finite = rho == rho and ti.abs(rho) < 1e30
         for a in ti.static(range(self.dim)):
             finite = finite and x[a] == x[a] and ti.abs(x[a]) < 1e30 and u1[a] == u1[a]
         if not finite:
             self.flag(NOT_FINITE, i)
-        elif ti.abs(rho / self.rho0 - 1.0) > self.max_density_deviation:
+        elif self.fluid.density_out_of_band(i, rho, self.max_density_deviation):
             self.flag(DENSITY, i)
-        elif self.fluid.pressure(rho) > cap:
+        elif self.fluid.particle_pressure(i, rho) > cap:
             self.flag(PRESSURE, i)
         else:
             x, u1, through = self.boundaries.keep_out_of_tank_walls(x, u1)

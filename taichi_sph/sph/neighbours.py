@@ -187,14 +187,16 @@ class NeighbourLists:
     between listed slots: how far in the sorted order such a visit can write.
     """
 
-    def __init__(self, grid: NeighbourGrid, radius: float, dx: float, capacity: int, column_major: bool = False):
+    def __init__(self, grid: NeighbourGrid, radius: float, dx: float, capacity: int, column_major: bool = False,
+                 crowding: float = 2.0):
         self.grid = grid
         self.dim = grid.dim
         self.radius2 = float(radius) ** 2
-        # twice the neighbours of the lattice within the radius: room for compression and
-        # for clumping in thin jets; a fuller list stops the run (overflow)
+        # `crowding` times the neighbours of the lattice within the radius: twice is room for
+        # the water's compression and for clumping in thin jets, an air phase asks for its
+        # compression (air.max_compression); a fuller list stops the run (overflow)
         ball = math.pi * (radius / dx) ** 2 if self.dim == 2 else 4.0 / 3.0 * math.pi * (radius / dx) ** 3
-        self.width = int(2 * ball) + 8
+        self.width = int(crowding * ball) + 8
         self.capacity = capacity
         self.column_major = column_major
         self.count = ti.field(ti.i32, capacity)

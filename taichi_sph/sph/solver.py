@@ -36,7 +36,7 @@ import numpy as np
 import taichi as ti
 
 from taichi_sph.platform import backend
-from taichi_sph.sph import eos
+from taichi_sph.sph import air
 from taichi_sph.sph.boundary import Boundaries
 from taichi_sph.sph.fluid import FluidModel
 from taichi_sph.sph.health import (  # noqa: F401  (BlowUp and the codes are part of the solver's face)
@@ -90,7 +90,7 @@ class StepInfo:
 def ghost_capacity_for(scene) -> int:
     """Ghost slots to allocate: twice what the initial state needs at the tank, plus the
     plate's faces swept by a full kernel support, plus slack; overflow stops the run."""
-    pos = scene.fluid_lattice()
+    pos = scene.fluid_lattice() if scene.air is None else air.initial_state(scene)[0]
     support = 2 * scene.h
     near = np.zeros((len(pos), scene.dim), dtype=bool)
     for a in range(scene.dim):
@@ -131,14 +131,16 @@ class Simulation:
         # cells span the lists' reach, so point queries (probes, the renderer) between builds
         # still find every particle within 2h among the cells binned at the build
         self.grid = NeighbourGrid(lower, upper, support + self.skin, self.particles.capacity, reach=grid_reach)
+        crowding = 2.0 if scene.air is None else max(2.0, scene.air.max_compression)
         self.lists = NeighbourLists(self.grid, support + self.skin, scene.resolution.dx, self.particles.capacity,
-                                    column_major=self.backend.is_gpu)
+                                    column_major=self.backend.is_gpu, crowding=crowding)
         self.boundaries = Boundaries(scene, self.particles)
         # each pair once on a CPU, where threads are few and float atomics dear; each pair
         # from both sides on a GPU, where one thread per particle needs no coordination
         if schedule is None:
             schedule = "full" if self.backend.is_gpu else "striped"
-        self.fluid = FluidModel(scene, self.particles, self.grid, self.lists, self.boundaries, schedule)
+        model = FluidModel if scene.air is None else air.TwoPhaseFluid  # the air phase: its own model
+        self.fluid = model(scene, self.particles, self.grid, self.lists, self.boundaries, schedule)
         self.probes = ProbeSet.named(scene, self.fluid)
 
         # what the host reads after each step, written by the step kernel into a host array
@@ -179,11 +181,10 @@ class Simulation:
 
     # -- state ----------------------------------------------------------------------------
     def reset(self) -> None:
-        """The scene's initial state: the lattice at rest with hydrostatic densities."""
-        s = self.scene
-        pos = s.fluid_lattice()
-        rho = eos.hydrostatic_density(s, pos[:, -1])
-        self.set_state(pos, np.zeros_like(pos), rho, np.full(len(pos), FLUID, dtype=np.int32), time=0.0, step=0)
+        """The scene's initial state: the lattice with hydrostatic densities, the water at rest
+        or at fluid.initial_speed, the air (if any) at rest (air.initial_state)."""
+        pos, velocity, rho = air.initial_state(self.scene)
+        self.set_state(pos, velocity, rho, np.full(len(pos), FLUID, dtype=np.int32), time=0.0, step=0)
 
     def set_state(self, position, velocity, density, tag, time: float, step: int,
                   velocity_prev=None, density_prev=None, position_at_build=None, bottom_at_build=None) -> None:
@@ -256,9 +257,7 @@ class Simulation:
     def frame(self) -> dict[str, np.ndarray]:
         """Fluid particles for output: position, velocity, density, pressure (Pa gauge), active."""
         st = self.state()
-        f = self.scene.fluid
-        rho = st["density"].astype(float)
-        pressure = eos.pressure_np(rho, f.rho0, self.scene.c0, f.gamma)
+        pressure = air.frame_pressure(self.scene, st["density"].astype(float))
         return dict(position=st["position"], velocity=st["velocity"], density=st["density"],
                     pressure=pressure.astype(self.np_real), active=(st["tag"] == FLUID).astype(np.uint8))
 
