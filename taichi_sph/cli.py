@@ -137,6 +137,8 @@ def cmd_report(args) -> int:
         acoustic_report,
         dambreak_lines,
         dambreak_report,
+        gas_piston_line,
+        gas_piston_report,
         probe_report,
         write_dambreak_figures,
     )
@@ -145,6 +147,7 @@ def cmd_report(args) -> int:
     run_file = read_run(args.file)
     rows = probe_report(run_file, threshold_fraction=args.threshold)
     acoustic = acoustic_report(run_file)
+    gas = gas_piston_report(run_file)
     # a dam break (no plate, dry floor): the front and the wall probes, and their two figures
     # beside the run file (the report command has no option for where figures go)
     window = args.window / MS_PER_S
@@ -166,6 +169,8 @@ def cmd_report(args) -> int:
         plot_plate_map(plate_map, args.plate_map, title=f"{args.file}: bottom-face pressure")
     if args.json:
         extra = {} if acoustic is None else dict(acoustic=acoustic)
+        if gas is not None:
+            extra["gas_piston"] = gas
         if dam_break is not None:
             extra["dam_break"] = dict(dambreak.as_dict(dam_break), figures=[str(f) for f in figures])
             if figure_error:
@@ -186,6 +191,8 @@ def cmd_report(args) -> int:
               f"{impact:18.4f} {r.get('impact_peak_time', float('nan')):13.6f}")
     if acoustic is not None:
         print(acoustic_line(acoustic))
+    if gas is not None:
+        print(gas_piston_line(gas))
     if plate_map is not None and len(plate_map.time):
         print(plate_map.summary())
     if args.plate_map:

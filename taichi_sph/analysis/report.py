@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from taichi_sph.analysis import dambreak, series
+from taichi_sph.analysis import dambreak, gas_piston, series
 
 
 def probe_report(run_file, threshold_fraction: float = 0.1) -> list[dict]:
@@ -75,6 +75,44 @@ def acoustic_line(acoustic: dict) -> str:
             f"= {a['theory_pa'] / 1e5:.3f} bar; peak {a['peak_pa'] / 1e5:.3f} bar, overshoot {a['overshoot']:.3f}"
             + (f" (V = {a['velocity_ms']:g} m/s is plate.velocity; the plate follows {a['velocity_table']})"
                if "velocity_table" in a else ""))
+
+
+# --------------------------------------------------------------------------- gas piston
+
+GAS_PISTON_PROBE = "air"  # the probe in the trapped air whose peak the theory predicts
+
+
+def gas_piston_report(run_file) -> dict | None:
+    """The gas piston's peak air pressure and its time from the start (probe `air`, gauge)
+    against the theory (gas_piston.theory); None when the run is no gas piston (an air layer
+    under a water column set moving by fluid.initial_speed)."""
+    sv = run_file.scene_values
+    if sv.get("air.side") != "below" or float(sv.get("fluid.initial_speed", 0.0)) <= 0:
+        return None
+    if GAS_PISTON_PROBE not in run_file.probes:
+        return dict(error=f"no probe named {GAS_PISTON_PROBE!r} in the trapped air")
+    theory = gas_piston.theory(float(sv.get("fluid.rho0", 1000.0)), float(sv["tank.water_depth"]),
+                               float(sv["fluid.initial_speed"]), float(sv.get("air.pressure", 101325.0)),
+                               float(sv["air.layer"]), float(sv.get("air.gamma", 1.4)))
+    p = run_file.probes[GAS_PISTON_PROBE]
+    result = dict(probe=GAS_PISTON_PROBE, impact_number=theory.impact_number, theory_pa=theory.peak_gauge_pa,
+                  theory_time_s=theory.peak_time_s, peak_pa=float("nan"), peak_time_s=float("nan"))
+    if len(p):
+        k = int(np.argmax(p))
+        result.update(peak_pa=float(p[k]), peak_time_s=float(run_file.time[k]))
+        if k == len(p) - 1:
+            result["error"] = "the air pressure still rises at the run's end: time.end is too short for the peak"
+    return result
+
+
+def gas_piston_line(g: dict) -> str:
+    if "theory_pa" not in g:
+        return f"gas piston: not possible ({g['error']})"
+    line = (f"gas piston (S = {g['impact_number']:.3f}): peak air pressure {g['peak_pa'] / 1e5:.4f} bar at "
+            f"{g['peak_time_s'] * 1e3:.3f} ms; theory {g['theory_pa'] / 1e5:.4f} bar at "
+            f"{g['theory_time_s'] * 1e3:.3f} ms ({series.relative_error(g['peak_pa'], g['theory_pa']):+.2%}, "
+            f"{series.relative_error(g['peak_time_s'], g['theory_time_s']):+.2%})")
+    return line + (f"; note: {g['error']}" if "error" in g else "")
 
 
 # --------------------------------------------------------------------------- dam break

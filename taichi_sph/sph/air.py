@@ -115,6 +115,8 @@ class TwoPhaseFluid(FluidModel):
         self.air_p0 = a.pressure
         self.air_gamma = a.gamma
         self.air_c = air_sound_speed(a.rho0, a.pressure, a.gamma)
+        # the time step's sound speed: the air's at the most compression its lists make room for
+        self.air_c_bound = self.air_c * a.max_compression ** (0.5 * (a.gamma - 1.0))
         self.air_nu = a.viscosity / a.rho0
         self.water_mu = scene.fluid.viscosity
         self.air_mu = a.viscosity
@@ -166,6 +168,11 @@ class TwoPhaseFluid(FluidModel):
         return m
 
     # -- the integrators' hooks (fluid slot i, its new density) -------------------------------
+    @ti.func
+    def sound_speed_bound(self):
+        """max(c0, the air's c at air.max_compression), c_a (rho / rho_a)^((gamma - 1) / 2)."""
+        return ti.max(self.acoustic.c0[None], self.air_c_bound)
+
     @ti.func
     def particle_pressure(self, i, rho):
         return self.phase_pressure(rho, self.phase_of_slot(i))

@@ -126,7 +126,12 @@ class FluidModel:
         b, b_over_rho0 = self.acoustic.tait_b[None], self.acoustic.tait_b_over_rho0[None]
         return eos.pressure(rho, self.rho0, b, b_over_rho0, self.gamma)
 
-    # the integrators' hooks for fluid slot i at density rho (per phase in air.TwoPhaseFluid)
+    # the integrators' hooks (per phase in air.TwoPhaseFluid)
+    @ti.func
+    def sound_speed_bound(self):
+        """The largest sound speed of the fluid, for the time step's h / (c + |u|) (Eq. 9.3)."""
+        return self.acoustic.c0[None]
+
     @ti.func
     def particle_pressure(self, i, rho):
         return self.pressure(rho)

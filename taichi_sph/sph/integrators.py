@@ -134,7 +134,7 @@ class TimeStepper:
         for _ in range(1):
             speed = ti.sqrt(self.max_speed2[None])
             accel = ti.sqrt(self.max_accel2[None])
-            dt = self.h / (self.acoustic.c0[None] + speed)  # Eq. 9.3
+            dt = self.h / (self.fluid.sound_speed_bound() + speed)  # Eq. 9.3
             if accel > 0.0:
                 dt = ti.min(dt, ti.sqrt(self.h / accel))
             dt *= self.cfl
