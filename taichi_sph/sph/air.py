@@ -48,7 +48,7 @@ AIR_DENSITY_BAND = 20.0
 
 
 def air_sound_speed(rho0: float, p0: float, gamma: float) -> float:
-    """c_a = sqrt(gamma p0 / rho_a): 343.6 m/s for 1.2 kg/m^3 at 101325 Pa and gamma = 1.4."""
+    """c_a = sqrt(gamma p0 / rho_a): 343.8 m/s for 1.2 kg/m^3 at 101325 Pa and gamma = 1.4."""
     return math.sqrt(gamma * p0 / rho0)
 
 
