@@ -34,7 +34,7 @@ def test_gas_piston_peak_matches_the_published_values(s, expected):
 
 
 def test_gas_piston_peak_time_matches_a_quadrature_of_the_energy_integral():
-    """t_peak = integral over x from x_min to D of dx / |x'|, |x'| from the energy integral of Eq. 14.1
+    """t_peak = integral over x from x_min to D of dx / |x'|, |x'| from the energy integral of Eq. 15.1
     (an independent route to the same time; the singularity at x_min removed by x = x_min + u^2)."""
     rho, k, v, d, gamma = 1000.0, 1.0, 5.5, 0.3, 1.4
     theory = gas_piston.theory(rho, k, v, P0, d, gamma)

@@ -2,17 +2,17 @@
 across an air layer of thickness D, gravity off, the column's back at the atmosphere's
 pressure p0. The column is taken rigid (its acoustic time K / c_w is far below the
 compression's), the air adiabatic and uniform (D / c_air likewise). With x the layer's
-thickness (docs/physics.md §14):
+thickness (docs/physics.md §15):
 
-    rho_w K x'' = p0 ((D / x)^gamma - 1),   x(0) = D,   x'(0) = -V                   (Eq. 14.1)
+    rho_w K x'' = p0 ((D / x)^gamma - 1),   x(0) = D,   x'(0) = -V                   (Eq. 15.1)
 
 Its energy integral gives the peak pressure P = p_max / p0 (absolute) from the impact number
 S = rho_w K V^2 / (p0 D) alone:
 
-    S / 2 = (P^((gamma - 1) / gamma) - 1) / (gamma - 1) - 1 + P^(-1 / gamma)           (Eq. 14.2)
+    S / 2 = (P^((gamma - 1) / gamma) - 1) / (gamma - 1) - 1 + P^(-1 / gamma)           (Eq. 15.2)
 
 (S = 1 gives P = 3.57, S = 3 gives 9.84), and the time to the peak is the time x takes to
-stop, from integrating Eq. 14.1. numpy only.
+stop, from integrating Eq. 15.1. numpy only.
 """
 
 from __future__ import annotations
@@ -36,12 +36,12 @@ def impact_number(rho_w: float, column: float, speed: float, p0: float, layer: f
 
 
 def energy_balance(ratio: float, gamma: float) -> float:
-    """The right-hand side of Eq. 14.2 at P = ratio: the air's work over p0 D, less the atmosphere's."""
+    """The right-hand side of Eq. 15.2 at P = ratio: the air's work over p0 D, less the atmosphere's."""
     return (ratio ** ((gamma - 1) / gamma) - 1) / (gamma - 1) - 1 + ratio ** (-1 / gamma)
 
 
 def peak_ratio(s: float, gamma: float = 1.4) -> float:
-    """P solving Eq. 14.2 for impact number s (bisection: the balance rises with P from 0 at P = 1)."""
+    """P solving Eq. 15.2 for impact number s (bisection: the balance rises with P from 0 at P = 1)."""
     if not s > 0:
         raise ValueError(f"impact number S = {s!r}: expected a positive number")
     lo, hi = 1.0, 2.0
@@ -58,7 +58,7 @@ def peak_ratio(s: float, gamma: float = 1.4) -> float:
 
 def peak_time(rho_w: float, column: float, speed: float, p0: float, layer: float, gamma: float = 1.4,
               steps: int = 20000) -> float:
-    """The time from the start to the peak: Eq. 14.1 integrated (RK4 in the dimensionless time
+    """The time from the start to the peak: Eq. 15.1 integrated (RK4 in the dimensionless time
     tau = t V / D) until the layer stops closing, the crossing found by linear interpolation."""
     s = impact_number(rho_w, column, speed, p0, layer)
     # y = x / D, w = y' (tau = t V / D): y'' = ((1 / y)^gamma - 1) / S, y(0) = 1, y'(0) = -1

@@ -114,6 +114,12 @@ class Fluid:
     gas_density: float = key(1.2, doc="air density in Brennen's aerated sound speed (kg/m^3)", gt=0)
     water_sound_speed: float = key(1480.0, doc='sound speed of pure water, used by c0 = "brennen" at aeration 0 '
                                                 '(m/s)', gt=0)
+    mixture: str = key("fixed_c0", doc="aerated water: 'fixed_c0', the seed's single phase at the sound speed c0 "
+                                       "(a number, or Brennen's from aeration); or 'bubbly', a mixture whose bubbles "
+                                       "(fluid.aeration of the volume at fluid.atmosphere) compress with the pressure "
+                                       "(polytropic_k), the liquid at c0, nothing fitted",
+                       choices=("fixed_c0", "bubbly"))
+    atmosphere: float = key(101325.0, doc="the atmosphere's pressure (Pa), the bubbly mixture's reference", gt=0)
     initial_speed: float = key(0.0, doc="downward speed of the whole water body at t = 0 (m/s; the gas piston's "
                                         "column), the air at rest", ge=0)
 
@@ -392,7 +398,12 @@ class Scene:
 
     @property
     def particle_mass(self) -> float:
-        return self.fluid.rho0 * float(np.prod(self.lattice_spacing))
+        """rho0 times the lattice cell; a bubbly mixture's rho_m0 = (1 - alpha) rho0 + alpha rho_gas."""
+        f = self.fluid
+        rho = f.rho0
+        if f.mixture == "bubbly" and f.aeration > 0:
+            rho = (1.0 - f.aeration) * f.rho0 + f.aeration * f.gas_density
+        return rho * float(np.prod(self.lattice_spacing))
 
     @property
     def acoustic_dt(self) -> float:
@@ -789,6 +800,26 @@ def _check_water_under_plate(s: Scene) -> None:
                          f"a dam break on a dry floor")
 
 
+BUBBLY_MAX_AERATION = 0.2  # void fractions beyond are no dilute bubbly mixture
+
+
+def _check_bubbly(s: Scene) -> None:
+    """fluid.mixture = 'bubbly': a dilute void fraction, the liquid's sound speed a number, one atmosphere."""
+    f = s.fluid
+    if not 0 <= f.aeration < BUBBLY_MAX_AERATION:
+        raise SceneError(f"fluid.aeration = {f.aeration!r}: expected 0 <= aeration < {BUBBLY_MAX_AERATION:g} for "
+                         "fluid.mixture = 'bubbly' (a dilute bubbly mixture; 0.0078 is 0.78 %)")
+    if isinstance(f.c0, str):
+        raise SceneError(f"fluid.c0 = {f.c0!r}: fluid.mixture = 'bubbly' takes the liquid's own sound speed "
+                         "(water: 1480 m/s); the mixture's follows from the bubbles")
+    if s.air is not None and s.air.pressure != f.atmosphere:
+        raise SceneError(f"air.pressure = {s.air.pressure!r}: the air's atmosphere must be the bubbles' one, "
+                         f"fluid.atmosphere = {f.atmosphere!r}")
+    if f.min_pressure is not None and f.min_pressure <= -f.atmosphere:
+        raise SceneError(f"fluid.min_pressure = {f.min_pressure!r}: a bubbly mixture's gauge pressure cannot "
+                         f"reach the vacuum, -fluid.atmosphere = {-f.atmosphere:g} Pa")
+
+
 def _check_air(s: Scene) -> None:
     """An air region (air.model = 'particles'): thick enough for the resolution, inside the
     domain, and around the plate when there is one (the cushion forms under it)."""
@@ -907,6 +938,8 @@ def _check_geometry(s: Scene) -> None:
                              f"{2 * s.h:g} m) must stay below tank.height = {s.tank.height!r}")
     if s.air is not None:
         _check_air(s)
+    if s.fluid.mixture == "bubbly":
+        _check_bubbly(s)
     b = s.boundary
     if s.time.scheme == "verlet":
         # the leapfrog in time, u^{n+1} = u^{n-1} + 2 a^n dt, grows a parasitic mode under a force

@@ -1,5 +1,5 @@
 """The air phase: air as SPH particles of its own beside the water (scene `[air] model =
-"particles"`; docs/physics.md §14). Scenes without [air] never build this model, so their
+"particles"`; docs/physics.md §15). Scenes without [air] never build this model, so their
 kernels are the single-phase FluidModel's, bit for bit.
 
 Storage (as DualSPHysics lays out its phases): one particle set and one neighbour list; the
@@ -12,16 +12,16 @@ Each phase has its own density, mass and equation of state, both gauge, zero at 
 atmosphere's pressure p0 (so the edge of the air region is the atmosphere):
 
     water   p = B ((rho / rho0)^7 - 1),        B = rho0 c0^2 / 7              (Tait, eos.py, Eq. 3.1)
-    air     p = p0 ((rho / rho_a)^gamma - 1),  gamma = 1.4, c_a^2 = gamma p0 / rho_a       (Eq. 14.3)
+    air     p = p0 ((rho / rho_a)^gamma - 1),  gamma = 1.4, c_a^2 = gamma p0 / rho_a       (Eq. 15.3)
 
 Pairs of one phase keep the single-phase forms (Eq. 4.1, 5.1, 5.2, 10.2, 10.6) with that
 phase's mass. A pair across the interface is solved as the acoustic Riemann problem between
 the two (Rezavand, Zhang & Hu 2020, as SPHinXsys' multi-phase Riemann integration), with the
 phases' reference impedances Z = rho0 c:
 
-    p* = (Z_j p_i + Z_i p_j) / (Z_i + Z_j),   u* = (Z_i u_i + Z_j u_j) / (Z_i + Z_j)          (Eq. 14.4)
+    p* = (Z_j p_i + Z_i p_j) / (Z_i + Z_j),   u* = (Z_i u_i + Z_j u_j) / (Z_i + Z_j)          (Eq. 15.4)
     d rho_i / dt += 2 rho_i V_j (u_i - u*) . grad_i W_ij = 2 rho_i V_j Z_j / (Z_i + Z_j) u_ij . grad_i W_ij
-    d u_i / dt   -= 2 p* V_j / rho_i grad_i W_ij                                               (Eq. 14.5)
+    d u_i / dt   -= 2 p* V_j / rho_i grad_i W_ij                                               (Eq. 15.5)
 
 so the water sees the air as a soft surface at the air's pressure (p* ~ p_air, Z_a / Z_w =
 3e-4) and the air sees the water as a moving wall (u* ~ u_water); the pair's forces are equal
@@ -53,22 +53,22 @@ def air_sound_speed(rho0: float, p0: float, gamma: float) -> float:
 
 
 def air_pressure_np(rho, rho0: float, p0: float, gamma: float):
-    """The air's gauge pressure at density rho (Eq. 14.3; numpy twin of TwoPhaseFluid.phase_pressure)."""
+    """The air's gauge pressure at density rho (Eq. 15.3; numpy twin of TwoPhaseFluid.phase_pressure)."""
     return p0 * ((np.asarray(rho) / rho0) ** gamma - 1.0)
 
 
 def air_density_np(p, rho0: float, p0: float, gamma: float):
-    """The density at which the air's gauge pressure is p (Eq. 14.3 inverted)."""
+    """The density at which the air's gauge pressure is p (Eq. 15.3 inverted)."""
     return rho0 * np.maximum(1.0 + np.asarray(p) / p0, 0.0) ** (1.0 / gamma)
 
 
 def interface_pressure_np(p_i, p_j, z_i: float, z_j: float):
-    """p* of Eq. 14.4 (numpy twin of TwoPhaseFluid.interface_terms' p*)."""
+    """p* of Eq. 15.4 (numpy twin of TwoPhaseFluid.interface_terms' p*)."""
     return (z_j * p_i + z_i * p_j) / (z_i + z_j)
 
 
 def interface_velocity_np(u_i, u_j, z_i: float, z_j: float):
-    """u* of Eq. 14.4."""
+    """u* of Eq. 15.4."""
     return (z_i * np.asarray(u_i) + z_j * np.asarray(u_j)) / (z_i + z_j)
 
 
@@ -93,8 +93,7 @@ def initial_state(scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def frame_pressure(scene, density: np.ndarray) -> np.ndarray:
     """Gauge pressure of every fluid slot (water, then air) from its phase's equation of state."""
-    f = scene.fluid
-    p = eos.pressure_np(np.asarray(density, dtype=float), f.rho0, scene.c0, f.gamma)
+    p = eos.water_pressure_np(scene, np.asarray(density, dtype=float))
     if scene.air is not None:
         a = scene.air
         p[scene.n_water:] = air_pressure_np(np.asarray(density[scene.n_water:], dtype=float), a.rho0, a.pressure,
@@ -126,6 +125,8 @@ class TwoPhaseFluid(FluidModel):
         self.air_hydrostatic_gradient = a.rho0 * scene.fluid.gravity / self.air_c ** 2  # Eq. 10.5 with c_a
         self.air_viscous = a.viscosity > 0 or scene.fluid.viscosity > 0
         self.phase_s = ti.field(ti.i32, particles.capacity)
+        # a water particle nearer the plate's face than this is in contact: no air particle fits between
+        self.contact_distance = 0.5 * scene.resolution.dx
 
     def memory_bytes(self) -> int:
         return super().memory_bytes() + 4 * self.p.capacity
@@ -140,7 +141,7 @@ class TwoPhaseFluid(FluidModel):
     def phase_pressure(self, rho, phase):
         p = 0.0
         if phase == AIR:
-            p = eos.pressure(rho, self.air_rho0, self.air_p0, self.air_p0 / self.air_rho0, self.air_gamma)  # Eq. 14.3
+            p = eos.pressure(rho, self.air_rho0, self.air_p0, self.air_p0 / self.air_rho0, self.air_gamma)  # Eq. 15.3
         else:
             p = self.pressure(rho)  # Eq. 3.1
         return p
@@ -154,7 +155,7 @@ class TwoPhaseFluid(FluidModel):
 
     @ti.func
     def impedance(self, phase):
-        """The phase's reference impedance Z = rho0 c (Eq. 14.4)."""
+        """The phase's reference impedance Z = rho0 c (Eq. 15.4)."""
         z = self.air_rho0 * self.air_c
         if phase == WATER:
             z = self.rho0 * self.acoustic.c0[None]
@@ -196,6 +197,35 @@ class TwoPhaseFluid(FluidModel):
 
     # -- passes -----------------------------------------------------------------------------
     @ti.func
+    def gather(self, plate_accel):
+        """Every slot into the sorted order, as the single-phase gather, but a water particle's
+        plate ghost stands for the wall only in contact (dry_on_plate)."""
+        for k in range(self.p.n_total()):
+            i = self.grid.sorted_id[k]
+            self.p.position_s[k] = self.p.position[i]
+            v = self.p.velocity[i]
+            if ti.static(self.has_plate):
+                if self.dry_on_plate(i):
+                    v = self.p.velocity[self.p.source[i]]  # a free mirror: no wall
+            self.p.velocity_s[k] = v
+            self.p.tag_s[k] = self.p.tag[i]
+        self.gather_density(plate_accel)
+
+    @ti.func
+    def dry_on_plate(self, slot):
+        """Is `slot` a plate ghost of a water particle farther from the face than contact_distance?
+        Then air may lie between the two, and the ghost is a free mirror (its source's velocity
+        and pressure), not the plate: the water feels the plate through the air, and as a wall
+        only once the air is squeezed out from between (docs/physics.md §15.3)."""
+        dry = False
+        if self.p.tag[slot] >= PLATE_GHOST:
+            s = self.p.source[slot]
+            if s < self.n_water:
+                gap = self.p.position[s] - self.p.position[slot]
+                dry = gap.dot(gap) > 4.0 * self.contact_distance ** 2  # the face is half way
+        return dry
+
+    @ti.func
     def gather_density(self, plate_accel):
         """Each sorted slot's phase, density and pressure from its source, by its phase's
         equation of state; the ghost options as the single-phase model's, with the phase's c."""
@@ -213,7 +243,7 @@ class TwoPhaseFluid(FluidModel):
                         dz = self.p.position[i][self.dim - 1] - self.p.position[s][self.dim - 1]
                         p += rho * (wall_accel - self.gravity) * dz  # Eq. 8.4
                 if ti.static(self.riemann_plate):
-                    if tag >= PLATE_GHOST:
+                    if tag >= PLATE_GHOST and not self.dry_on_plate(i):
                         p = self.riemann_ghost_pressure(i, s, rho, p, self.mirror_plate, self.sound_speed(phase))
                 if ti.static(self.riemann_tank):
                     if tag == TANK_GHOST:
@@ -285,7 +315,7 @@ class TwoPhaseFluid(FluidModel):
                     if self.p.tag_s[j] != FLUID:
                         gap = 0.0
                 acc.diffusion += -gap * f * m_j * inv_rho_j
-        else:  # the interface's Riemann problem, Eq. 14.4-14.5
+        else:  # the interface's Riemann problem, Eq. 15.4-15.5
             z_j = self.impedance(phase_j)
             volume_j = m_j * inv_rho_j
             p_star = (z_j * acc.p_i + acc.z_i * self.p.pressure_s[j]) / (acc.z_i + z_j)

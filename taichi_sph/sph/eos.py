@@ -12,6 +12,8 @@ hydrostatic start (p = rho0 g (H - z), Eq. 3.2) and the density of the cavitatio
 import numpy as np
 import taichi as ti
 
+from taichi_sph.sph import mixture
+
 
 def tait_b(rho0: float, c0: float, gamma: float) -> float:
     """Tait's stiffness B = c0^2 rho0 / gamma (Pa)."""
@@ -51,10 +53,40 @@ def density_np(p, rho0: float, c0: float, gamma: float):
     return rho0 * np.maximum(ratio, 0.0) ** (1.0 / gamma)
 
 
-def hydrostatic_density(scene, height: np.ndarray) -> np.ndarray:
-    """Densities for p = rho0 g (H - z), H the still surface, so that a still tank starts in
-    equilibrium (§3)."""
+def is_bubbly(scene) -> bool:
+    """Does the scene's water follow the bubbly mixture (mixture.py) rather than Tait at c0?"""
+    return scene.fluid.mixture == "bubbly" and scene.fluid.aeration > 0
+
+
+def mixture_args(scene) -> tuple[float, ...]:
+    """(alpha0, rho_l0, c0, rho_g0, p0, k) of the scene's bubbly mixture (mixture.py)."""
     f = scene.fluid
+    return f.aeration, f.rho0, scene.c0, f.gas_density, f.atmosphere, f.polytropic_k
+
+
+def water_density_np(scene, p):
+    """The water's density at gauge pressure p: Tait inverted, or the bubbly mixture's (Eq. 16.1)."""
+    f = scene.fluid
+    if is_bubbly(scene):
+        return mixture.density_np(p, *mixture_args(scene))
+    return density_np(p, f.rho0, scene.c0, f.gamma)
+
+
+def water_pressure_np(scene, rho):
+    """The water's gauge pressure at density rho (numpy twin of FluidModel.pressure)."""
+    f = scene.fluid
+    if is_bubbly(scene):
+        return mixture.pressure_np(rho, *mixture_args(scene))
+    return pressure_np(rho, f.rho0, scene.c0, f.gamma)
+
+
+def hydrostatic_density(scene, height: np.ndarray) -> np.ndarray:
+    """Densities for p = rho g (H - z), H the still surface, so that a still tank starts in
+    equilibrium (§3); rho is rho0, or the bubbly mixture's rho_m0."""
+    f = scene.fluid
+    if is_bubbly(scene):
+        rho_m0 = mixture.reference_density(f.aeration, f.rho0, f.gas_density)
+        return water_density_np(scene, rho_m0 * f.gravity * (scene.water_surface - height))
     return density_np(f.rho0 * f.gravity * (scene.water_surface - height), f.rho0, scene.c0, f.gamma)
 
 
@@ -64,4 +96,4 @@ def min_density(scene) -> float:
     f = scene.fluid
     if f.min_pressure is None:
         return 0.0
-    return float(density_np(f.min_pressure, f.rho0, scene.c0, f.gamma))
+    return float(water_density_np(scene, f.min_pressure))

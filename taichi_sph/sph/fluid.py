@@ -54,6 +54,7 @@ import taichi as ti
 
 from taichi_sph.sph import eos
 from taichi_sph.sph.kernel import normalisation, wendland_f, wendland_w
+from taichi_sph.sph.mixture import BubblyWater
 from taichi_sph.sph.particles import FLUID, PLATE_GHOST, RETIRED, TANK_GHOST
 from taichi_sph.sph.sound_speed import SoundSpeedValues
 
@@ -80,6 +81,10 @@ class FluidModel:
         # c0 and what derives from it (Tait's B, alpha c0, 2 delta h c0, rho0 g / c0^2, the
         # cavitation floor's density): fields, not constants, so that a grid over c0 compiles once
         self.acoustic = SoundSpeedValues(scene, particles.real)
+        # aerated water as a bubbly mixture (fluid.mixture = "bubbly"): its own equation of state
+        self.bubbly = eos.is_bubbly(scene)
+        if self.bubbly:
+            self.mixture = BubblyWater(*eos.mixture_args(scene), particles.real)
         self.nu = f.viscosity / f.rho0
         self.viscous = f.viscosity > 0
         self.alpha = f.artificial_viscosity
@@ -123,8 +128,13 @@ class FluidModel:
     # -- point functions ----------------------------------------------------------------
     @ti.func
     def pressure(self, rho):
-        b, b_over_rho0 = self.acoustic.tait_b[None], self.acoustic.tait_b_over_rho0[None]
-        return eos.pressure(rho, self.rho0, b, b_over_rho0, self.gamma)
+        p = 0.0
+        if ti.static(self.bubbly):
+            p = self.mixture.pressure(rho)  # Eq. 16.1
+        else:
+            b, b_over_rho0 = self.acoustic.tait_b[None], self.acoustic.tait_b_over_rho0[None]
+            p = eos.pressure(rho, self.rho0, b, b_over_rho0, self.gamma)
+        return p
 
     # the integrators' hooks (per phase in air.TwoPhaseFluid)
     @ti.func

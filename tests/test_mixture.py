@@ -1,0 +1,85 @@
+"""The bubbly mixture (sph/mixture.py): Eq. 16.1 against Wood's and Brennen's sound speeds,
+its inverse table against the closed form, and the kernels' inverse against the numpy twin."""
+
+import numpy as np
+import pytest
+import taichi as ti
+from conftest import SCENES
+
+from taichi_sph.config import scene
+from taichi_sph.config.scene import brennen_sound_speed
+from taichi_sph.errors import SceneError
+from taichi_sph.sph import eos, mixture
+
+P0 = 101325.0
+
+
+def args(alpha, k=1.0):
+    return alpha, 1000.0, 1480.0, 1.2, P0, k
+
+
+@pytest.mark.parametrize("alpha", [0.0078, 0.0102, 0.016])
+def test_sound_speed_at_the_atmosphere_is_woods_and_brennens(alpha):
+    """The slope of Eq. 16.1 at p0 is Wood's sound speed; with an incompressible liquid it is
+    Brennen's 114, 100, 80 m/s at 1 atm (k = 1)."""
+    rho = lambda p: mixture.density_np(p, *args(alpha))  # noqa: E731
+    dp = 1.0
+    slope = 2 * dp / (rho(dp) - rho(-dp))
+    assert np.sqrt(slope) == pytest.approx(mixture.wood_sound_speed(*args(alpha)), rel=1e-4)
+    brennen = brennen_sound_speed(alpha, P0, 1.0, 1000.0, 1.2)
+    assert mixture.wood_sound_speed(*args(alpha)) == pytest.approx(brennen, rel=0.01)
+
+
+def test_bubbles_close_with_the_pressure():
+    """At twice the atmosphere an isothermal bubble has half its volume: the void fraction
+    alpha = x rho / rho_g is (alpha0 / 2) / (1 - alpha0 / 2) (to the liquid's compression, 5e-5)."""
+    alpha0 = 0.016
+    x = mixture.gas_mass_fraction(alpha0, 1000.0, 1.2)
+    rho = mixture.density_np(P0, *args(alpha0))
+    alpha = x * rho / (1.2 * 2.0)
+    assert alpha == pytest.approx(0.5 * alpha0 / (1 - 0.5 * alpha0), rel=1e-4)
+    assert mixture.density_np(0.0, *args(alpha0)) == pytest.approx(mixture.reference_density(alpha0, 1000.0, 1.2))
+
+
+def test_without_bubbles_the_mixture_is_taits_water():
+    p = np.array([-5e4, 0.0, 1e6])
+    assert mixture.density_np(p, *args(0.0)) == pytest.approx(eos.density_np(p, 1000.0, 1480.0, 7.0), rel=1e-12)
+
+
+def test_the_table_inverts_the_closed_form():
+    p = np.array([-9e4, -1e4, 0.0, 3e4, 1e6, 2e7])
+    rho = mixture.density_np(p, *args(0.0102))
+    assert mixture.pressure_np(rho, *args(0.0102)) == pytest.approx(p, rel=1e-5, abs=0.1)
+
+
+@pytest.mark.parametrize("fp", [32, 64])
+def test_kernel_inverse_matches_the_numpy_twin(fp):
+    from taichi_sph.platform import backend
+    backend.init("cpu", fp)
+    real = ti.f32 if fp == 32 else ti.f64
+    water = mixture.BubblyWater(*args(0.0078), real)
+    rho = mixture.density_np(np.array([-9e4, -2e4, 0.0, 1e4, 3e5, 4e6, 5e7]), *args(0.0078))
+    out = ti.field(real, len(rho))
+    rho_field = ti.field(real, len(rho))
+    rho_field.from_numpy(rho.astype(np.float32 if fp == 32 else np.float64))
+
+    @ti.kernel
+    def invert():
+        for i in range(len(rho)):
+            out[i] = water.pressure(rho_field[i])
+
+    invert()
+    expected = mixture.pressure_np(rho_field.to_numpy().astype(float), *args(0.0078))
+    # float32 densities carry 6e-8 of 1000 kg/m^3: about 1e-4 of them in the mixture's compliance
+    assert out.to_numpy() == pytest.approx(expected, rel=1e-6 if fp == 64 else 2e-3, abs=1e-3 if fp == 64 else 50.0)
+
+
+def test_bubbly_scene_keys_are_checked():
+    s = scene.load(SCENES / "plate2d_air.toml", ["fluid.aeration=0.0078"])
+    assert eos.is_bubbly(s)
+    assert s.particle_mass == pytest.approx(mixture.reference_density(0.0078, 1000.0, 1.2) * s.resolution.dx ** 2)
+    with pytest.raises(SceneError, match="fluid.aeration"):
+        scene.load(SCENES / "plate2d_air.toml", ["fluid.aeration=0.25"])
+    with pytest.raises(SceneError, match="fluid.c0"):
+        scene.load(SCENES / "plate2d_air.toml", ["fluid.aeration=0.01", "fluid.c0=brennen"])
+    assert not eos.is_bubbly(scene.load(SCENES / "plate2d.toml", ["fluid.aeration=0.0078", "fluid.c0=122"]))
