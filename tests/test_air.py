@@ -171,15 +171,21 @@ def test_still_tank_under_air_stays_hydrostatic_with_a_sharp_interface(cpu, tmp_
 
 @pytest.mark.slow
 def test_plate_through_air_runs_and_feels_less_than_without_air(tmp_path):
-    """plate2d_air at dx = 0.02 m: with the air the run completes and P2's peak falls below the
-    single-phase run's at the same physical c0 = 1480 m/s."""
+    """plate2d_air at dx = 0.02 m, c0 = 1480 m/s: through 60 mm of air the run completes and P2's
+    peak falls below the single-phase impact's, the plate starting on the surface as the
+    single-phase scenes do (measured 34.6 bar against 59.1 bar, rho0 c0 V (1 + 2V/c0) = 59.5 bar,
+    AMD EPYC, 2026-12-21)."""
+    cases = {"particles": ["air.layer=0.14", "plate.gap=0.06", "time.end=0.016"],
+             "none": ["air.model=none", "plate.gap=0", "time.end=0.001"]}
     peaks = {}
-    for model in ("particles", "none"):
+    for model, overrides in cases.items():
         out = tmp_path / f"{model}.h5"
-        assert cli.main(["run", "plate2d_air", "--set", "resolution.dx=0.02", "--set", "air.layer=0.12",
-                         "--set", f"air.model={model}", "--set", "time.end=0.009", "--out", str(out), "--quiet",
-                         "--keep-awake", "off"]) == 0
+        args = ["run", "plate2d_air", "--set", "resolution.dx=0.02", "--out", str(out), "--quiet", "--keep-awake", "off"]
+        for o in overrides:
+            args += ["--set", o]
+        assert cli.main(args) == 0
         run = read_run(out)
         assert run.attrs["status"] == "complete"
         peaks[model] = float(run.probes["P2"].max())
-    assert 0 < peaks["particles"] < peaks["none"]
+    assert peaks["none"] == pytest.approx(1000 * 1480 * 4 * (1 + 8 / 1480), rel=0.05)
+    assert 0 < peaks["particles"] < 0.8 * peaks["none"]

@@ -126,7 +126,7 @@ class TwoPhaseFluid(FluidModel):
         self.air_viscous = a.viscosity > 0 or scene.fluid.viscosity > 0
         self.phase_s = ti.field(ti.i32, particles.capacity)
         # a water particle nearer the plate's face than this is in contact: no air particle fits between
-        self.contact_distance = 0.5 * scene.resolution.dx
+        self.contact_distance = scene.resolution.dx
 
     def memory_bytes(self) -> int:
         return super().memory_bytes() + 4 * self.p.capacity
