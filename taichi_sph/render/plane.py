@@ -3,7 +3,7 @@
 Two looks:
 
 * contour: a kernel asks the solver's Shepard-normalised SPH interpolation
-  (fluid.FluidModel.interpolate, fluid and ghost neighbours, nothing seen across the plate)
+  (fluid.FluidModel.interpolate_water, fluid and ghost neighbours, nothing seen across the plate)
   for the pressure at every pixel's centre; pixels whose kernel sum shows no water keep the
   background colour. The neighbour grid must describe the current state, so draw() runs
   sim.prepare_sorted() first.
@@ -90,7 +90,7 @@ class PlaneRenderer:
                     kind = WALL
                 elif ti.static(contour):
                     if z <= self.domain_top:
-                        p, volume = self.fluid.interpolate(self.world_point(x, z), plate_bottom)
+                        p, volume = self.fluid.interpolate_water(self.world_point(x, z), plate_bottom)
                         if volume >= self.min_volume:
                             kind, value = WATER, p
             elif bar[0] <= i < bar[2] and bar[1] <= j < bar[3]:

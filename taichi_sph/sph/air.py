@@ -368,6 +368,15 @@ class TwoPhaseFluid(FluidModel):
     def interpolate(self, x, plate_bottom):
         """Shepard-normalised pressure at x over both phases, each particle's volume m_j / rho_j
         with its phase's mass (Eq. 11.1): a probe in the air reads the air's pressure."""
+        return self.interpolate_phases(x, plate_bottom, False)
+
+    @ti.func
+    def interpolate_water(self, x, plate_bottom):
+        """The same over the water alone: the pictures' pressure field shows the water, not the air."""
+        return self.interpolate_phases(x, plate_bottom, True)
+
+    @ti.func
+    def interpolate_phases(self, x, plate_bottom, water_only: ti.template()):
         lo, hi = self.plate_box_or_empty(plate_bottom)
         weighted = 0.0
         volume_sum = 0.0
@@ -382,6 +391,8 @@ class TwoPhaseFluid(FluidModel):
                     seen = True
                     if ti.static(self.has_plate):
                         seen = self.bnd.visible(x, x_j, self.p.tag_s[j], lo, hi)
+                    if ti.static(water_only):
+                        seen = seen and self.phase_s[j] == WATER
                     if seen:
                         vw = self.phase_mass(self.phase_s[j]) * self.p.inv_density_s[j] * wendland_w(
                             ti.sqrt(r2) / self.h, self.a_d)

@@ -488,6 +488,11 @@ class FluidModel:
         acc.count += 1
 
     @ti.func
+    def interpolate_water(self, x, plate_bottom):
+        """The pictures' pressure field: `interpolate` (air.TwoPhaseFluid leaves its air out)."""
+        return self.interpolate(x, plate_bottom)
+
+    @ti.func
     def interpolate(self, x, plate_bottom):
         """Shepard-normalised pressure at point x and the kernel volume sum there.
 
