@@ -124,8 +124,11 @@ def test_an_air_region_that_misses_the_plate_is_refused(overrides, match):
 
 
 def test_bad_air_key_exits_2_naming_it(tmp_path, capsys):
-    assert cli.main(["run", "gaspiston2d", "--set", "air.layer=-1", "--out", str(tmp_path / "x.h5")]) == 2
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["run", "gaspiston2d", "--set", "air.layer=-1", "--out", str(tmp_path / "x.h5")])
+    assert stop.value.code == 2
     assert "air.layer" in capsys.readouterr().err
+    assert not (tmp_path / "x.h5").exists()
 
 
 # -- runs --------------------------------------------------------------------------------
