@@ -140,7 +140,7 @@ def test_gas_piston_peak_and_time_against_the_theory(tmp_path, capsys, impact_nu
     k, d = 1.0, 0.3
     v = math.sqrt(impact_number * P0 * d / (1000.0 * k))
     out = tmp_path / "gp.h5"
-    assert cli.main(["run", "gaspiston2d", "--set", "resolution.dx=0.02", "--set", f"fluid.initial_speed={v}",
+    assert cli.main(["run", "gaspiston2d", "--set", f"fluid.initial_speed={v}",
                      "--set", "time.end=0.06", "--out", str(out), "--quiet", "--keep-awake", "off"]) == 0
     capsys.readouterr()
     assert cli.main(["report", str(out), "--json"]) == 0
