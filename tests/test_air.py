@@ -183,7 +183,8 @@ def test_plate_through_air_runs_and_feels_less_than_without_air(tmp_path):
     peaks = {}
     for model, overrides in cases.items():
         out = tmp_path / f"{model}.h5"
-        args = ["run", "plate2d_air", "--set", "resolution.dx=0.02", "--out", str(out), "--quiet", "--keep-awake", "off"]
+        args = ["run", "plate2d_air", "--set", "resolution.dx=0.02", "--out", str(out), "--quiet",
+                "--keep-awake", "off"]
         for o in overrides:
             args += ["--set", o]
         assert cli.main(args) == 0

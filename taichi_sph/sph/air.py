@@ -365,40 +365,11 @@ class TwoPhaseFluid(FluidModel):
             acc.volume_sum += w * self.p.inv_density_s[j]
 
     @ti.func
-    def interpolate(self, x, plate_bottom):
-        """Shepard-normalised pressure at x over both phases, each particle's volume m_j / rho_j
-        with its phase's mass (Eq. 11.1): a probe in the air reads the air's pressure."""
-        return self.interpolate_phases(x, plate_bottom, False)
-
-    @ti.func
-    def interpolate_water(self, x, plate_bottom):
-        """The same over the water alone: the pictures' pressure field shows the water, not the air."""
-        return self.interpolate_phases(x, plate_bottom, True)
-
-    @ti.func
-    def interpolate_phases(self, x, plate_bottom, water_only: ti.template()):
-        lo, hi = self.plate_box_or_empty(plate_bottom)
-        weighted = 0.0
-        volume_sum = 0.0
-        base = self.grid.cell_coord(x)
-        for row in range(self.grid.n_rows):
-            span = self.grid.row_range(base, row)
-            for j in range(span[0], span[1]):
-                x_j = self.p.position_s[j]
-                d = x - x_j
-                r2 = d.dot(d)
-                if r2 < self.support2:
-                    seen = True
-                    if ti.static(self.has_plate):
-                        seen = self.bnd.visible(x, x_j, self.p.tag_s[j], lo, hi)
-                    if ti.static(water_only):
-                        seen = seen and self.phase_s[j] == WATER
-                    if seen:
-                        vw = self.phase_mass(self.phase_s[j]) * self.p.inv_density_s[j] * wendland_w(
-                            ti.sqrt(r2) / self.h, self.a_d)
-                        weighted += self.p.pressure_s[j] * vw
-                        volume_sum += vw
-        value = 0.0
-        if volume_sum >= self.min_volume_fraction:
-            value = weighted / volume_sum  # Eq. 11.1
-        return value, volume_sum
+    def interpolation_volume(self, j, water_only: ti.template()):
+        """Slot j's volume m_j / rho_j with its phase's mass (Eq. 11.1): a probe in the air reads
+        the air's pressure; the pictures (water_only) leave the air out."""
+        volume = self.phase_mass(self.phase_s[j]) * self.p.inv_density_s[j]
+        if ti.static(water_only):
+            if self.phase_s[j] != WATER:
+                volume = 0.0
+        return volume

@@ -488,16 +488,26 @@ class FluidModel:
         acc.count += 1
 
     @ti.func
-    def interpolate_water(self, x, plate_bottom):
-        """The pictures' pressure field: `interpolate` (air.TwoPhaseFluid leaves its air out)."""
-        return self.interpolate(x, plate_bottom)
-
-    @ti.func
     def interpolate(self, x, plate_bottom):
         """Shepard-normalised pressure at point x and the kernel volume sum there.
 
         Returns (pressure, volume_sum); pressure is 0 (gauge) where the volume sum is below
         `min_volume_fraction`, i.e. where the kernel sees no water."""
+        return self.interpolate_over(x, plate_bottom, False)
+
+    @ti.func
+    def interpolate_water(self, x, plate_bottom):
+        """The pictures' pressure field: `interpolate` over the water alone (air.TwoPhaseFluid
+        leaves its air out; a single-phase fluid is all water)."""
+        return self.interpolate_over(x, plate_bottom, True)
+
+    @ti.func
+    def interpolation_volume(self, j, water_only: ti.template()):
+        """Sorted slot j's volume m / rho_j in the interpolation (Eq. 11.1)."""
+        return self.mass * self.p.inv_density_s[j]
+
+    @ti.func
+    def interpolate_over(self, x, plate_bottom, water_only: ti.template()):
         lo, hi = self.plate_box_or_empty(plate_bottom)
         weighted = 0.0
         volume_sum = 0.0
@@ -515,7 +525,7 @@ class FluidModel:
                     if ti.static(self.has_plate):
                         seen = self.bnd.visible(x, x_j, self.p.tag_s[j], lo, hi)
                     if seen:
-                        vw = self.mass * self.p.inv_density_s[j] * wendland_w(ti.sqrt(r2) / self.h, self.a_d)
+                        vw = self.interpolation_volume(j, water_only) * wendland_w(ti.sqrt(r2) / self.h, self.a_d)
                         weighted += self.p.pressure_s[j] * vw
                         volume_sum += vw
         value = 0.0
