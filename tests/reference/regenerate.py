@@ -4,7 +4,8 @@
 
 runs each case of CASES on the cpu backend in float32 and stores its probe series (time and
 every probe, as the run file holds them) in tests/reference/<name>.npz. test_reference_series
-checks that the current code reproduces them bit for bit. Regenerate only when a change is
+checks that two runs of the current code agree bit for bit and reproduce the stored series
+within the measured cross-CPU tolerance (its docstring). Regenerate only when a change is
 meant to alter the numbers of the seed's scheme, and say so in the commit.
 """
 
