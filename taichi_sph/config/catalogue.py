@@ -9,6 +9,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
+from taichi_sph.config.tomlcompat import tomllib
 from taichi_sph.errors import SceneError
 
 SUFFIX = ".toml"
@@ -39,8 +40,6 @@ def resolve(name_or_path: str | Path) -> Path:
 
 def summary(path: Path) -> str:
     """The scene's one-line description ([scene] description), without loading the physics."""
-    from taichi_sph.config.scene import tomllib
-
     with open(path, "rb") as fh:
         raw = tomllib.load(fh)
     return str(raw.get("scene", {}).get("description", ""))

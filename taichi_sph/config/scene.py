@@ -31,7 +31,6 @@ import dataclasses
 import functools
 import math
 import reprlib
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -56,12 +55,8 @@ from taichi_sph.config.keys import (  # the key table; names re-exported as conf
     Tank,
     Time,
 )
+from taichi_sph.config.tomlcompat import tomllib
 from taichi_sph.errors import SceneError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 
 def brennen_sound_speed(alpha: float, p: float, k: float = 1.0, rho_liquid: float = 1000.0,

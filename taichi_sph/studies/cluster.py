@@ -202,7 +202,7 @@ REQUIRED_KEYS = ("cores", "memory")
 def load_cluster_config(path: str | Path) -> dict:
     """The options of a --cluster-config TOML file (keys of CONFIG_KEYS at its top level);
     raises UsageError naming the file, the key and what was expected."""
-    from taichi_sph.config.scene import tomllib
+    from taichi_sph.config.tomlcompat import tomllib
 
     path = Path(path)
     try:
