@@ -411,23 +411,19 @@ def test_3d_pressure_slice_through_the_plate_centre():
 
 def test_3d_frames_follow_the_simulation():
     """After a few steps of the plate entering the water, the slice shows the plate lower and
-    the frames change. (The 3D solver is young: a blow-up skips this test with its reason.)"""
+    the frames change. A blow-up of the 3D solver fails the test (BlowUp propagates)."""
     from dataclasses import replace
 
     from taichi_sph.render import FrameOptions, Renderer
     from taichi_sph.render.colours import PLATE
-    from taichi_sph.sph.solver import BlowUp
 
     s = tiny_3d_scene()
     s = replace(s, plate=replace(s.plate, gap=0.0))
     sim = simulation(s)
     with Renderer(sim, FrameOptions(size=SMALL)) as r:
         before = r.render()
-        try:
-            for _ in range(12):
-                sim.step()
-        except BlowUp as exc:
-            pytest.skip(f"the 3D solver blew up, not the renderer: {exc}")
+        for _ in range(12):
+            sim.step()
         after, above = r.render(), r.render(mode="particles")
         lay = r.layout
     assert_not_blank(after)
@@ -479,13 +475,17 @@ def display():
 
 
 def test_view_runs_in_a_window_and_saves_a_screenshot(display, tmp_path):
+    """The installed `taichi-sph view` command (the console script a user types, not
+    `python -m taichi_sph.render`) opens its window under Xvfb, shows 3 frames and saves one."""
     import imageio.v2 as imageio
 
     from taichi_sph.render.colours import decode
 
+    command = Path(sys.executable).with_name("taichi-sph")
+    assert command.is_file(), f"the console script {command} is installed with the package"
     shot = tmp_path / "view.png"
     env = dict(os.environ, DISPLAY=display)
-    done = subprocess.run([sys.executable, "-m", "taichi_sph.render", "view", str(HYDRO2D), *sum(
+    done = subprocess.run([str(command), "view", str(HYDRO2D), *sum(
         (["--set", s] for s in HYDRO_SET), []), "--max-frames", "3", "--screenshot", str(shot), "--size", "320x240"],
         capture_output=True, text=True, env=env, cwd=ROOT, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]

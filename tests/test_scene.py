@@ -4,7 +4,6 @@ the refusal of bad input with a SceneError that names the key (and the bad value
 from __future__ import annotations
 
 import copy
-import importlib.util
 import math
 import sys
 from pathlib import Path
@@ -515,15 +514,9 @@ def test_directory_as_scene_path(tmp_path):
 
 # --------------------------------------------------------------------------- command line
 
-_HAS_CLI = importlib.util.find_spec("taichi_sph.cli") is not None
-
-
-@pytest.mark.skipif(not _HAS_CLI, reason="taichi_sph/cli.py does not exist yet")
 def test_cli_bad_override_exits_2(capsys, monkeypatch):
     from taichi_sph import cli
 
-    if not hasattr(cli, "main"):
-        pytest.skip("taichi_sph.cli has no main yet")
     monkeypatch.chdir(ROOT)
     with pytest.raises(SystemExit) as exc:
         cli.main(["run", "scenes/plate2d.toml", "--set", "resolution.dx=-1"])
