@@ -1,5 +1,6 @@
 """Failing loudly and losing nothing: blow-ups, kills, interrupts and resumes."""
 
+import os
 import signal
 import subprocess
 import sys
@@ -11,6 +12,7 @@ import pytest
 from conftest import ROOT, SCENES
 
 from taichi_sph.config import scene
+from taichi_sph.io.runner import INTERRUPT_ENV
 from taichi_sph.sph.solver import INSIDE_PLATE, BlowUp, Simulation
 
 COARSE = ["--set", "resolution.dx=0.04"]
@@ -114,24 +116,28 @@ def test_killed_run_leaves_a_readable_file(tmp_path):
 
 
 def test_interrupted_run_resumes_bit_for_bit(tmp_path):
+    """SIGINT at step 200 (of about 830), then --resume: the series of an uninterrupted run, to
+    the bit. $TAICHI_SPH_INTERRUPT_AT_STEP makes the run send itself the SIGINT after that
+    step, through the handler a user's Ctrl-C reaches, so the interrupt lands at the same step
+    on any machine, however fast (no race with a signal from outside)."""
     args = [str(SCENES / "plate2d.toml"), *COARSE, "--set", "time.end=0.012", "--quiet"]
+    quiet_env = {k: v for k, v in os.environ.items() if k != INTERRUPT_ENV}
     reference = tmp_path / "reference.h5"
     subprocess.run([sys.executable, "-m", "taichi_sph", "run", *args, "--out", str(reference)],
-                   cwd=ROOT, check=True, capture_output=True, timeout=600)
+                   cwd=ROOT, check=True, capture_output=True, timeout=600, env=quiet_env)
 
     out = tmp_path / "interrupted.h5"
-    proc = start("run", *args, "--out", str(out))
-    wait_for(out, lambda f: len(f["frames"]) >= 3)  # t >= 2 ms of the 12 are on disk
-    proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=300)
-    if proc.returncode == 0:
-        pytest.skip("the run finished before the interrupt arrived")
-    assert proc.returncode == 130 and f"--resume {out}" in stderr
+    proc = subprocess.run([sys.executable, "-m", "taichi_sph", "run", *args, "--out", str(out)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600, env=dict(quiet_env, **{INTERRUPT_ENV: "200"}))
+    assert proc.returncode == 130, proc.stderr
+    assert "SIGINT" in proc.stderr and "(step 200)" in proc.stderr and f"--resume {out}" in proc.stderr
     with h5py.File(out, "r") as f:
         assert f.attrs["status"] == "interrupted"
+        assert f["checkpoint"].attrs["step"] == 200
+        assert len(f["probes/time"]) == 200
 
     resumed = subprocess.run([sys.executable, "-m", "taichi_sph", "run", "--resume", str(out), "--quiet"],
-                             cwd=ROOT, capture_output=True, text=True, timeout=600)
+                             cwd=ROOT, capture_output=True, text=True, timeout=600, env=quiet_env)
     assert resumed.returncode == 0, resumed.stderr
     want, got = probe_series(reference), probe_series(out)
     assert got["time"].shape == want["time"].shape
@@ -139,6 +145,13 @@ def test_interrupted_run_resumes_bit_for_bit(tmp_path):
         np.testing.assert_array_equal(got[name], want[name], err_msg=name)
     with h5py.File(out, "r") as f:
         assert f.attrs["status"] == "complete"
+
+
+def test_bad_interrupt_step_is_refused(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "taichi_sph", "run", str(SCENES / "hydrostatic2d.toml"),
+                           "--set", "time.end=0.002", "--out", str(tmp_path / "x.h5"), "--quiet"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300, env=dict(os.environ, **{INTERRUPT_ENV: "soon"}))
+    assert proc.returncode == 2 and INTERRUPT_ENV in proc.stderr and "'soon'" in proc.stderr, proc.stderr
 
 
 def test_resume_of_a_complete_run_is_refused(tmp_path):

@@ -8,6 +8,7 @@ reaches back into the solver.
 from __future__ import annotations
 
 import json
+import os
 import signal
 import sys
 import time as clock
@@ -17,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from taichi_sph.errors import UsageError
 from taichi_sph.io.hdf5 import Recorder
 from taichi_sph.platform import awake
 from taichi_sph.sph.solver import BlowUp, Simulation
@@ -128,6 +130,24 @@ class Progress:
             self.stream.flush()
 
 
+INTERRUPT_ENV = "TAICHI_SPH_INTERRUPT_AT_STEP"
+
+
+def interrupt_step() -> int | None:
+    """$TAICHI_SPH_INTERRUPT_AT_STEP: the step after which the run sends itself a SIGINT.
+
+    For tests of interrupt and resume: the signal goes through the same handler as a user's
+    Ctrl-C, at a known step instead of whenever a signal from outside happens to arrive.
+    Unset or empty: never.
+    """
+    text = os.environ.get(INTERRUPT_ENV, "").strip()
+    if not text:
+        return None
+    if not text.isdigit() or int(text) < 1:
+        raise UsageError(f"${INTERRUPT_ENV} = {text!r}: expected a step number >= 1")
+    return int(text)
+
+
 class _StopFlag:
     """Set by SIGINT/SIGTERM; the loop stops between steps, never inside a write."""
 
@@ -144,9 +164,11 @@ def run(scene, out: str | Path, *, force: bool = False, resume: bool = False, pr
     """Simulate `scene` to scene.time.end, writing `out`; return the closing summary.
 
     on_step, if given, is called after every step (the renderer uses it for movie frames).
-    Raises BlowUp (file closed with the reason) or Interrupted (file flushed, resumable).
+    Raises BlowUp (file closed with the reason) or Interrupted (file flushed, resumable);
+    $TAICHI_SPH_INTERRUPT_AT_STEP interrupts it at a given step (interrupt_step).
     """
     out = Path(out)
+    interrupt_at = interrupt_step()
     compile_start = clock.perf_counter()
     sim = sim or Simulation(scene)
     if resume:
@@ -192,6 +214,8 @@ def run(scene, out: str | Path, *, force: bool = False, resume: bool = False, pr
             if on_step is not None:
                 on_step(sim)
             bar.update(sim.time, sim.step_count - steps_at_start)
+            if sim.step_count == interrupt_at:
+                signal.raise_signal(signal.SIGINT)  # the handler has run when this returns
             if stop.signal_name:
                 raise Interrupted(stop.signal_name)
         flush_probes()
