@@ -42,7 +42,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_TESTS = ("tests/test_kernel.py tests/test_physics.py tests/test_viscosity.py tests/test_plate_ghosts.py "
                  "tests/test_shepard.py")
 CANARY = "mutation-check canary: the copy's taichi_sph was imported"
-FLUID, EOS, KERNEL, BOUNDARY = (f"taichi_sph/sph/{name}.py" for name in ("fluid", "eos", "kernel", "boundary"))
+FLUID, EOS, KERNEL, BOUNDARY, INTEGRATORS = (f"taichi_sph/sph/{name}.py"
+                                             for name in ("fluid", "eos", "kernel", "boundary", "integrators"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,6 +89,25 @@ MUTATIONS = (
               Edit(FLUID, "self.volume_sum[k] = w0 * self.p.inv_density_s[k]", "self.volume_sum[k] = 0.0"),
               Edit(FLUID, "self.set_filtered_density(k, w0 + kernel_sum, w0 * self.p.inv_density_s[k] + volume_sum)",
                    "self.set_filtered_density(k, kernel_sum, volume_sum)"))),
+    # the accurate preset's terms (numerics.preset = "accurate", docs/accuracy.md)
+    Mutation("fourtakas-correction-sign", "Fourtakas diffusion: the hydrostatic gap G z_ij added, not subtracted",
+             (Edit(FLUID, "gap -= self.acoustic.hydrostatic_gradient[None]",
+                   "gap += self.acoustic.hydrostatic_gradient[None]"),)),
+    Mutation("riemann-dissipation-sign", "Riemann dissipation: beta rho_bar (u_L - u_R) added with the opposite sign",
+             (Edit(FLUID, "momentum -= (beta * rho_bar * jump", "momentum += (beta * rho_bar * jump"),)),
+    Mutation("riemann-wall-sign", "Riemann wall: p* = p - rho c0 w in place of p + rho c0 w (plate and tank)",
+             (Edit(FLUID, "wall = p + rho * self.acoustic.c0[None] * w",
+                   "wall = p - rho * self.acoustic.c0[None] * w"),)),
+    # the ti.funcs only (the text before each numpy twin makes the pattern unique)
+    Mutation("symplectic-predict-density", "symplectic predictor in the kernels: rho advanced by dt, not dt / 2",
+             (Edit(INTEGRATORS, "rho + half * drho\n\n\ndef symplectic_predict_np",
+                   "rho + 2.0 * half * drho\n\n\ndef symplectic_predict_np"),)),
+    Mutation("symplectic-correct-sign", "symplectic corrector in the kernels: eps = +drho/rho dt, the density "
+             "moved against its rate",
+             (Edit(INTEGRATORS, "eps = -drho_half / rho_half * dt\n    return x + 0.5 * (u + u1) * dt, u1, "
+                                "rho * (2.0 - eps) / (2.0 + eps)\n\n\ndef symplectic_correct_np",
+                   "eps = drho_half / rho_half * dt\n    return x + 0.5 * (u + u1) * dt, u1, "
+                   "rho * (2.0 - eps) / (2.0 + eps)\n\n\ndef symplectic_correct_np"),)),
 )
 
 
