@@ -96,8 +96,7 @@ MUTATIONS = (
     Mutation("riemann-dissipation-sign", "Riemann dissipation: beta rho_bar (u_L - u_R) added with the opposite sign",
              (Edit(FLUID, "momentum -= (beta * rho_bar * jump", "momentum += (beta * rho_bar * jump"),)),
     Mutation("riemann-wall-sign", "Riemann wall: p* = p - rho c0 w in place of p + rho c0 w (plate and tank)",
-             (Edit(FLUID, "wall = p + rho * self.acoustic.c0[None] * w",
-                   "wall = p - rho * self.acoustic.c0[None] * w"),)),
+             (Edit(FLUID, "wall = p + rho * ", "wall = p - rho * "),)),
     # the ti.funcs only (the text before each numpy twin makes the pattern unique)
     Mutation("symplectic-predict-density", "symplectic predictor in the kernels: rho advanced by dt, not dt / 2",
              (Edit(INTEGRATORS, "rho + half * drho\n\n\ndef symplectic_predict_np",

@@ -283,3 +283,31 @@ def test_a_called_case_is_kept_with_its_inputs(tmp_path):
     assert cluster.stored_result(tmp_path / "c.json", {"values_by_dx": {}}) == {}
     assert cluster.stored_result(tmp_path / "c.json", {"values_by_dx": {"0.1": 1.0}}) is None  # other inputs
     assert not cluster.partial_path(tmp_path / "c.json").exists()
+
+
+# --------------------------------------------------------------------------- without the cluster extra
+
+
+@pytest.mark.parametrize("command", [["sweep", "{out}", "--grid", "time.end=0.001"], ["study", "{out}"],
+                                     ["hard-cases", "--out", "{out}"],
+                                     ["sweep", "{out}", "--scheduler", "tcp://127.0.0.1:8786"]])
+def test_without_dask_the_cluster_commands_exit_2_naming_the_extra(command, tmp_path, monkeypatch, capsys):
+    """`pip install taichi-sph` leaves Dask out: sweep, study and hard-cases (whatever their
+    --scheduler) exit 2 with one line naming the extra, before any case or file is made.
+    (A None in sys.modules makes `import distributed` raise ImportError, as when it is absent.)"""
+    from taichi_sph import cli as command_line
+
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exit_status:
+        command_line.main([a.format(out=out) for a in command])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_status.value.code == 2 and len(err) == 1, err
+    assert 'pip install "taichi-sph[cluster]"' in err[0] and "distributed is not installed" in err[0]
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_slurm_without_dask_jobqueue_names_the_extra(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "dask_jobqueue", None)
+    with pytest.raises(UsageError, match=r"dask_jobqueue is not installed; .*taichi-sph\[cluster\]"):
+        cluster.check_options(SimpleNamespace(jobs=None, scheduler="slurm", cluster_config=None))

@@ -48,6 +48,7 @@ by the command line.
 
 from __future__ import annotations
 
+import importlib
 import json
 import logging
 import math
@@ -88,6 +89,8 @@ __all__ = [
     "failed_path",
     "add_options",
     "check_options",
+    "require_dask",
+    "CLUSTER_EXTRA",
     "workers_for",
 ]
 
@@ -161,15 +164,31 @@ def add_options(q, jobs_default: str) -> None:
                    help="queue, cores, memory and walltime of the slurm / pbs jobs (docs/cluster.md)")
 
 
+CLUSTER_EXTRA = 'pip install "taichi-sph[cluster]"'
+
+
+def require_dask(scheduler: str, kind: str) -> None:
+    """UsageError naming the `cluster` extra when Dask (distributed; dask-jobqueue for SLURM /
+    PBS) is not installed: `pip install taichi-sph` leaves it out."""
+    needed = ("distributed", "dask_jobqueue") if kind in ("slurm", "pbs") else ("distributed",)
+    for name in needed:
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            raise UsageError(f"--scheduler {scheduler}: sweep, study and hard-cases run their cases on Dask, and "
+                             f"{name} is not installed; install the cluster extra: {CLUSTER_EXTRA}") from None
+
+
 def check_options(args) -> None:
-    """UsageError for a bad --jobs, --scheduler or --cluster-config pairing before anything starts
-    (args without these options pass: the defaults)."""
+    """UsageError for a bad --jobs, --scheduler or --cluster-config pairing, or Dask missing,
+    before anything starts (args without these options pass: the defaults)."""
     jobs = getattr(args, "jobs", None)
     if jobs is not None and jobs < 1:
         raise UsageError(f"--jobs {jobs}: expected at least 1")
     scheduler = getattr(args, "scheduler", "local")
     config = getattr(args, "cluster_config", None)
     kind = scheduler_kind(scheduler)
+    require_dask(scheduler, kind)
     if config is not None and kind not in ("slurm", "pbs"):
         raise UsageError(f"--cluster-config {config}: only for --scheduler slurm or pbs (not {scheduler})")
     if kind in ("slurm", "pbs"):
