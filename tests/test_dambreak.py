@@ -2,8 +2,10 @@
 against Martin & Moyce (1952) and the wall probes of Lobovsky et al.'s set-up (2014), coarse.
 
 The two runs are coarse (dx = 0.02 m, 450 particles) and share a module fixture each; the
-tolerances are the issue's: the front within 10 % of Martin & Moyce at two instants. Finer
-runs and the goals (5 %, the experiment's band) are measured in docs/dambreak.md.
+tolerances: the front within 10 % of Martin & Moyce at two instants, and the lowest wall
+sensor's 20 ms mean within Lobovsky et al.'s band (its top widened for the coarse dx; the test's
+docstring gives the measured figures). Finer runs and the goals (5 %, the experiment's band for
+the raw peak) are measured in docs/dambreak.md.
 """
 
 import math
@@ -215,6 +217,32 @@ def test_the_wall_probe_sees_the_impact_after_the_front_arrives(lobovsky_run):
     assert np.all(p[t < seen - 0.01] == 0.0)
     # then an impact: far above the hydrostatic pressure of the column, rho g H
     assert s1.peak > 1000.0 * 9.81 * 0.3
+
+
+S1_WINDOW = 0.020  # s
+S1_BAND_TOP_FACTOR = 1.3  # the band's top widened for dx = 0.02 (measured 1.13x, below)
+
+
+def test_the_lowest_sensors_20ms_mean_against_lobovsky(lobovsky_run):
+    """S1 (3 mm) against Lobovsky et al.'s sensor 1 at the coarse dx CI affords (0.02 m, H/dx = 15).
+
+    The raw peak at this dx is the water hammer of the first particle reaching the corner (1000
+    mbar, 11x the experiment's median; it grows with c0: 1476 mbar at c0 = 70 m/s), so it is no
+    measure of the flow (docs/dambreak.md, "The lowest sensor"). S1's largest mean over 20 ms is:
+    the momentum flux of the surge into the corner (rho u^2 ~ 90 mbar at its 3 m/s), independent
+    of the artificial sound speed. Measured (2026-12-21, AMD EPYC, cpu f32, commit 7019555's
+    solver, `taichi-sph run dambreak2d --set resolution.dx=DX --set time.end=0.6` then
+    `taichi-sph report F.h5 --window 20`): 148 mbar at dx = 0.02 (149 with c0 = 70 m/s), 1.13x
+    the top of the experiment's 2.5-97.5 % band (75-131 mbar, median 91.4); 103 mbar, inside the
+    band, at dx = 0.01. The test asks for the band, its top widened by 1.3x for this dx
+    (75 ... 170 mbar); a wall pressure off by half, or twice the surge's momentum flux, fails."""
+    d = report.dambreak_report(lobovsky_run, window=S1_WINDOW)
+    s1 = d.probes[0]
+    low, high = s1.sensor.band()
+    assert (low, high) == pytest.approx((7500.0, 13100.0))  # Pa: the shipped table's band
+    mean = s1.windowed_peak
+    assert low <= mean <= S1_BAND_TOP_FACTOR * high, f"S1's {S1_WINDOW * 1e3:g} ms mean: {mean / 100:.1f} mbar"
+    assert s1.windowed_peak_time > d.wall_arrival - S1_WINDOW / 2  # the surge's, not something before it
 
 
 def test_report_command_gives_the_dam_break(lobovsky_run, capsys):
