@@ -272,3 +272,22 @@ def test_report_command_gives_the_dam_break(lobovsky_run, capsys):
         cli.main(["report", str(lobovsky_run.path), "--window", "-1"])
     assert exit_.value.code == 2
     assert "--window -1.0: expected a duration in milliseconds" in capsys.readouterr().err
+
+
+def test_the_dam_breaks_tables_are_read_as_the_studies_tables_are(tmp_path, monkeypatch):
+    """One reader (analysis/reference_tables.py): $TAICHI_SPH_REFERENCE_DIR moves the dam break's
+    tables with the seed's, and a missing table names the variable."""
+    import shutil
+
+    from taichi_sph.analysis import reference_tables as tables
+    from taichi_sph.errors import ReferenceDataError
+    from taichi_sph.studies import reference
+
+    shipped = dambreak.load_lobovsky()
+    monkeypatch.setenv(tables.REFERENCE_ENV, str(tmp_path))
+    assert reference.reference_dir() == tmp_path
+    with pytest.raises(ReferenceDataError, match=f"lobovsky_2014.csv: cannot be read.*{tables.REFERENCE_ENV}"):
+        dambreak.load_lobovsky()
+    shutil.copy(tables.SHIPPED_DIR / dambreak.LOBOVSKY_CSV, tmp_path)
+    shutil.copy(tables.SHIPPED_DIR / dambreak.MARTIN_MOYCE_CSV, tmp_path)
+    assert dambreak.load_lobovsky() == shipped and len(dambreak.load_martin_moyce()) > 10

@@ -27,13 +27,12 @@ H. Released at t = 0, it runs along the floor to the wall at x = L.
   lobovsky_2014.csv); a probe is matched to the sensor at its height when the run is their
   H = 300 mm set-up.
 
-The reference tables ship in taichi_sph/studies/reference/ (read here as files: this layer
-does not import the studies).
+The reference tables ship in taichi_sph/studies/reference/ and are read through
+analysis/reference_tables.py, as the studies' tables are ($TAICHI_SPH_REFERENCE_DIR applies).
 """
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -41,10 +40,10 @@ from pathlib import Path
 
 import numpy as np
 
+from taichi_sph.analysis.reference_tables import csv_rows, optional_float, reference_dir
 from taichi_sph.analysis.series import windowed_peak
 from taichi_sph.errors import ReferenceDataError
 
-REFERENCE_DIR = Path(__file__).resolve().parents[1] / "studies" / "reference"
 MARTIN_MOYCE_CSV = "martin_moyce_1952.csv"
 LOBOVSKY_CSV = "lobovsky_2014.csv"
 
@@ -171,8 +170,8 @@ class MartinMoycePoint:
 
 
 def load_martin_moyce(path: str | Path | None = None) -> tuple[MartinMoycePoint, ...]:
-    path = Path(path) if path is not None else REFERENCE_DIR / MARTIN_MOYCE_CSV
-    rows = _csv_rows(path)
+    path = Path(path) if path is not None else reference_dir() / MARTIN_MOYCE_CSV
+    rows = csv_rows(path)
     try:
         return tuple(MartinMoycePoint(float(r["column_width_in"]), float(r["T"]), float(r["Z"])) for r in rows)
     except (KeyError, TypeError, ValueError):
@@ -285,31 +284,21 @@ class LobovskySensor:
 
 def load_lobovsky(path: str | Path | None = None) -> tuple[LobovskySensor, ...]:
     """The sensors of lobovsky_2014.csv (pressures in mbar, times in s, heights in mm there)."""
-    path = Path(path) if path is not None else REFERENCE_DIR / LOBOVSKY_CSV
+    path = Path(path) if path is not None else reference_dir() / LOBOVSKY_CSV
     out = []
-    for row in _csv_rows(path):
+    for row in csv_rows(path):
         try:
             sensor = int(row["sensor"])
         except (KeyError, TypeError, ValueError):
             raise ReferenceDataError(f"reference table {path}: a row without a sensor number") from None
-        height = _optional(path, row, "height_mm", 1e-3)
+        height = optional_float(path, row, "height_mm", 1e-3)
         if height is None:
             raise ReferenceDataError(f"reference table {path}: sensor {sensor} has no height_mm")
-        mbar = [_optional(path, row, f"peak_{k}_mbar", PA_PER_MBAR) for k in ("median", "p2_5", "p97_5", "mean", "std")]
-        out.append(LobovskySensor(sensor, height, *mbar, _optional(path, row, "time_mean_s"),
-                                  _optional(path, row, "time_std_s")))
+        mbar = [optional_float(path, row, f"peak_{k}_mbar", PA_PER_MBAR)
+                for k in ("median", "p2_5", "p97_5", "mean", "std")]
+        out.append(LobovskySensor(sensor, height, *mbar, optional_float(path, row, "time_mean_s"),
+                                  optional_float(path, row, "time_std_s")))
     return tuple(out)
-
-
-def _optional(path: Path, row: dict[str, str], column: str, scale: float = 1.0) -> float | None:
-    """A number from a reference row, times scale; None for an empty cell."""
-    text = (row.get(column) or "").strip()
-    if not text:
-        return None
-    try:
-        return float(text) * scale
-    except ValueError:
-        raise ReferenceDataError(f"reference table {path}: {column} = {text!r} is not a number") from None
 
 
 @dataclass(frozen=True)
@@ -431,12 +420,3 @@ def as_dict(d: DamBreak) -> dict:
                           windowed_peak_time_s=p.windowed_peak_time,
                           windowed_within_band=p.within_band(windowed=True)) for p in d.probes],
         notes=list(d.notes))
-
-
-def _csv_rows(path: Path) -> list[dict[str, str]]:
-    """Rows of a reference CSV; lines starting with '#' are comments."""
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except OSError as exc:
-        raise ReferenceDataError(f"reference table {path}: cannot be read ({exc.strerror or exc})") from None
-    return list(csv.DictReader(line for line in lines if line.strip() and not line.startswith("#")))

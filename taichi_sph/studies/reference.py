@@ -14,12 +14,11 @@ matrix report, the sweep's sound speeds, the study's plate reference) reads them
 
 from __future__ import annotations
 
-import csv
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from taichi_sph.analysis.reference_tables import REFERENCE_ENV, csv_rows, optional_float, reference_dir
 from taichi_sph.errors import ReferenceDataError
 from taichi_sph.units import PERCENT
 
@@ -35,7 +34,6 @@ __all__ = [
     "load_reference",
 ]
 
-REFERENCE_ENV = "TAICHI_SPH_REFERENCE_DIR"
 PEAKS_CSV = "plate_peak_pressures.csv"
 IMPULSES_CSV = "plate_pressure_impulses.csv"
 # Aeration fractions closer than this are the same level (the CSV gives 2 decimals of a percent).
@@ -104,37 +102,8 @@ class ReferenceTables:
                      if same_velocity(r.velocity, velocity) and r.probe == probe), None)
 
 
-def reference_dir() -> Path:
-    """Where the seed's tables live: $TAICHI_SPH_REFERENCE_DIR, else the copies shipped with
-    the package (taichi_sph/studies/reference)."""
-    env = os.environ.get(REFERENCE_ENV)
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parent / "reference"
-
-
-def _csv_rows(path: Path) -> list[dict[str, str]]:
-    """Rows of a reference CSV; lines starting with '#' are comments."""
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise ReferenceDataError(f"reference table {path}: cannot be read ({exc.strerror}); set "
-                                 f"{REFERENCE_ENV} to the directory holding {PEAKS_CSV}") from None
-    return list(csv.DictReader(line for line in lines if line.strip() and not line.startswith("#")))
-
-
-def _optional_float(path: Path, row: dict[str, str], column: str) -> float | None:
-    text = (row.get(column) or "").strip()
-    if not text:
-        return None
-    try:
-        return float(text)
-    except ValueError:
-        raise ReferenceDataError(f"reference table {path}: {column} = {text!r} is not a number") from None
-
-
 def _required_float(path: Path, row: dict[str, str], column: str) -> float:
-    value = _optional_float(path, row, column)
+    value = optional_float(path, row, column)
     if value is None:
         raise ReferenceDataError(f"reference table {path}: a row has no {column}")
     return value
@@ -149,15 +118,15 @@ def load_reference(directory: str | Path | None = None) -> ReferenceTables:
                       sound_speed=_required_float(peaks_path, r, "sound_speed_ms"),
                       velocity=_required_float(peaks_path, r, "velocity_ms"),
                       probe=r["probe"].strip(),
-                      experiment_bar=_optional_float(peaks_path, r, "experiment_bar"),
-                      seed_sph_bar=_optional_float(peaks_path, r, "seed_sph_bar"))
-        for r in _csv_rows(peaks_path))
+                      experiment_bar=optional_float(peaks_path, r, "experiment_bar"),
+                      seed_sph_bar=optional_float(peaks_path, r, "seed_sph_bar"))
+        for r in csv_rows(peaks_path))
     impulses = tuple(
         ImpulseReference(velocity=_required_float(impulses_path, r, "velocity_ms"),
                          probe=r["probe"].strip(),
-                         experiment_pa_s=_optional_float(impulses_path, r, "experiment_pa_s"),
-                         seed_sph_pa_s=_optional_float(impulses_path, r, "seed_sph_pa_s"))
-        for r in _csv_rows(impulses_path))
+                         experiment_pa_s=optional_float(impulses_path, r, "experiment_pa_s"),
+                         seed_sph_pa_s=optional_float(impulses_path, r, "seed_sph_pa_s"))
+        for r in csv_rows(impulses_path))
     if not peaks:
         raise ReferenceDataError(f"reference table {peaks_path}: no rows")
     return ReferenceTables(directory=directory, peaks=peaks, impulses=impulses)
