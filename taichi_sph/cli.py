@@ -15,7 +15,7 @@ from pathlib import Path
 
 from taichi_sph import __version__
 from taichi_sph.errors import EXIT_BLOWUP, EXIT_INTERRUPTED, EXIT_USAGE, UsageError, UserError
-from taichi_sph.platform import awake
+from taichi_sph.platform import awake, backend
 from taichi_sph.render import commands as render_commands
 from taichi_sph.units import MS_PER_S
 
@@ -72,17 +72,10 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _fp(text: str) -> int:
-    if text not in ("32", "64"):
-        raise UsageError(f"--fp {text}: expected 32 or 64")
-    return int(text)
-
-
 def cmd_run(args) -> int:
     from taichi_sph.config import scene as scene_mod
     from taichi_sph.io.hdf5 import check_writable, read_run
     from taichi_sph.io.runner import Interrupted, run
-    from taichi_sph.platform import backend
     from taichi_sph.sph.solver import BlowUp
 
     overrides = list(args.set)
@@ -102,9 +95,8 @@ def cmd_run(args) -> int:
     else:
         if not args.scene:
             raise UsageError("run: give a scene file (e.g. scenes/plate2d.toml) or --resume FILE.h5")
-        arch, fp = args.arch, _fp(args.fp)
-        if arch not in backend.ARCHES:  # before the scene and the output: the first error the user made
-            raise UsageError(f"--arch {arch}: unknown backend; expected one of {', '.join(backend.ARCHES)}")
+        # before the scene and the output: the first error the user made
+        arch, fp = backend.check_arch(args.arch), backend.parse_fp(args.fp)
         scene = scene_mod.load(args.scene, overrides)
         out = Path(args.out) if args.out else Path("renders") / f"{scene.info.name}.h5"
         check_writable(out, args.force)
@@ -205,7 +197,7 @@ def cmd_bench(args) -> int:
 
     if args.dx is not None and not args.dx > 0:
         raise UsageError(f"--dx {args.dx}: expected a positive spacing in metres")
-    awake.start_backend(args.arch, _fp(args.fp), args.keep_awake)
+    awake.start_backend(backend.check_arch(args.arch), backend.parse_fp(args.fp), args.keep_awake)
     result = run_bench(args.case, dx=args.dx, steps=args.steps, warmup=args.warmup, overrides=args.set)
     print(to_json(as_dict(result)) if args.json else "\n".join(result.lines()))
     return 0

@@ -10,12 +10,25 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-from taichi_sph.errors import BackendError
+from taichi_sph.errors import BackendError, UsageError
 
 ARCHES = ("cpu", "cuda", "vulkan", "metal", "gpu")
 PRECISIONS = (32, 64)
 
 
+def check_arch(arch: str) -> str:
+    """The --arch option as given, or UsageError (exit 2) naming the backends: every command
+    checks it with this before it reads a scene or starts anything."""
+    if arch not in ARCHES:
+        raise UsageError(f"--arch {arch}: unknown backend; expected one of {', '.join(ARCHES)}")
+    return arch
+
+
+def parse_fp(text: str | int) -> int:
+    """The --fp option as bits (32 or 64), or UsageError (exit 2)."""
+    if str(text) not in ("32", "64"):
+        raise UsageError(f"--fp {text}: expected 32 or 64")
+    return int(text)
 
 
 @dataclass(frozen=True)

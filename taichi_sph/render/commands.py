@@ -131,12 +131,6 @@ def _choice(option: str, value: str, choices: tuple[str, ...]) -> str:
     return value
 
 
-def _fp(text: str) -> int:
-    if text not in ("32", "64"):
-        raise usage_error(f"--fp {text}: expected 32 or 64")
-    return int(text)
-
-
 def hook_from_args(args, sim):
     """A MovieHook for `run --movie/--stills`, or None when neither was given.
 
@@ -214,7 +208,7 @@ def cmd_view(args) -> int:
             raise usage_error(f"--screenshot {shot}: cannot create the folder {shot.parent} "
                               f"({exc.strerror or exc})") from None
     scene = scene_mod.load(args.scene, list(args.set))
-    backend.init(args.arch, _fp(args.fp))
+    backend.init(backend.check_arch(args.arch), backend.parse_fp(args.fp))
     result = view(scene, size=options.size, options=options, max_frames=max_frames, screenshot=args.screenshot)
     print(f"{scene.info.name}: {result['frames']} frames, {result['steps']} steps, t = {result['time']:.6g} s")
     if args.screenshot:

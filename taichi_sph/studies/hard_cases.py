@@ -354,8 +354,7 @@ def cmd_hard_cases(args) -> int:
         raise UsageError(f"--only {' '.join(unknown)}: unknown case; expected some of {', '.join(CASES)}")
     if args.dx is not None and not args.dx > 0:
         raise UsageError(f"--dx {args.dx}: expected a positive spacing in metres")
-    if args.arch not in backend.ARCHES:
-        raise UsageError(f"--arch {args.arch}: expected one of {', '.join(backend.ARCHES)}")
+    backend.check_arch(args.arch)
     awake.check_mode(args.keep_awake)
     cluster.check_options(args)
     for n in names:

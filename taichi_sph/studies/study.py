@@ -44,8 +44,7 @@ import numpy as np
 from taichi_sph.analysis import series
 from taichi_sph.config.scene import PRESETS
 from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
-from taichi_sph.platform import awake
-from taichi_sph.platform.backend import ARCHES
+from taichi_sph.platform import awake, backend
 from taichi_sph.studies import cases, cluster
 from taichi_sph.studies.reference import load_reference
 from taichi_sph.studies.tables import markdown_table
@@ -745,10 +744,8 @@ def study_notes(rows: list[dict], arch: str, fp: str, jobs: int | None) -> list[
 
 
 def cmd_study(args) -> int:
-    if args.fp not in ("32", "64"):
-        raise UsageError(f"--fp {args.fp}: expected 32 or 64")
-    if args.arch not in ARCHES:
-        raise UsageError(f"--arch {args.arch}: expected one of {', '.join(ARCHES)}")
+    backend.parse_fp(args.fp)
+    backend.check_arch(args.arch)
     awake.check_mode(args.keep_awake)
     cluster.check_options(args)
     specs = specs_from_args(args)

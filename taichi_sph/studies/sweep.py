@@ -43,7 +43,7 @@ import h5py
 from taichi_sph.config import catalogue
 from taichi_sph.config.scene import SceneError, parse_override
 from taichi_sph.errors import EXIT_INTERRUPTED, ReferenceDataError, UsageError
-from taichi_sph.platform.backend import ARCHES
+from taichi_sph.platform import backend
 from taichi_sph.studies import cases, cluster
 from taichi_sph.studies.reference import load_reference, same_aeration
 from taichi_sph.units import PERCENT
@@ -541,10 +541,8 @@ def _result_line(result: CaseResult) -> str:
 
 def cmd_sweep(args) -> int:
     """Run the matrix or the grid, print a line per case as it ends and a summary; exit 1 if any failed."""
-    if args.fp not in ("32", "64"):
-        raise UsageError(f"--fp {args.fp}: expected 32 or 64")
-    if args.arch not in ARCHES:
-        raise UsageError(f"--arch {args.arch}: expected one of {', '.join(ARCHES)}")
+    backend.parse_fp(args.fp)
+    backend.check_arch(args.arch)
     cluster.check_options(args)
     grid = getattr(args, "grid", [])
     if grid and (args.velocities is not None or args.aerations is not None):
