@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from taichi_sph import __version__
-from taichi_sph.errors import EXIT_BLOWUP, EXIT_INTERRUPTED, EXIT_USAGE, UsageError, UserError
+from taichi_sph.errors import EXIT_BLOWUP, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UsageError, UserError
 from taichi_sph.platform import awake, backend
 from taichi_sph.render import commands as render_commands
 from taichi_sph.units import MS_PER_S
@@ -248,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
         code = EXIT_USAGE
     if code:
         raise SystemExit(code)
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,9 +1,9 @@
 """Cases that differ only in the plate's speed, or only in the sound speed c0 (or in
 fluid.aeration, which sets c0 through the mixture's sound speed), share their compiled kernels:
-a sweep over velocities or over the matrix's aerations compiles once per machine (issue 17,
-point 4). The plate's speed reaches the kernels as arguments and fields, c0 and what derives
-from it as fields (sph/sound_speed.py), never as compile-time constants; h and the particle
-mass still are (a sweep over them compiles each).
+a sweep over velocities or over the matrix's aerations compiles once per machine. The plate's
+speed reaches the kernels as arguments and fields, c0 and what derives from it as fields
+(sph/sound_speed.py), never as compile-time constants; h and the particle mass still are (a
+sweep over them compiles each).
 
 Checked through Taichi's offline kernel cache: the second case adds no kernel to the cache.
 """

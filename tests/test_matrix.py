@@ -168,7 +168,7 @@ def test_cases_come_from_scene_values_and_missing_references_show_a_dash(runs, t
 
 def test_goals_say_which_are_met_and_by_how_much(runs, tmp_path):
     """Each goal recomputed here from the probe series and the reference CSV, with the
-    issue's numbers (5 % / 10 %, 1.2, 10 %, closer than the seed)."""
+    reproduction's numbers (docs/reproduction.md: 5 % / 10 %, 1.2, 10 %, closer than the seed)."""
     report = matrix_report.build_report(runs)
     goals = {(g.case.path, g.goal): g for g in report.goals()}
     expected_met = overshoots_met = 0
@@ -212,7 +212,7 @@ def test_goals_say_which_are_met_and_by_how_much(runs, tmp_path):
     assert len(rows) == 7 and sum(r["met"] == "True" for r in rows) == expected_met
 
 
-def test_goal_thresholds_sit_where_the_issue_puts_them():
+def test_goal_thresholds_sit_where_the_goals_put_them():
     """Hand-made acoustic checks either side of each threshold."""
     def case(aeration, ratio, overshoot):
         acoustic = series.AcousticCheck(t_contact=0.0, t_relief=1e-3, mean=ratio, theory=1.0, ratio=ratio,

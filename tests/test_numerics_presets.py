@@ -1,10 +1,11 @@
 """The numerics presets (docs/accuracy.md): how a preset combines with a scene's own keys, and
 the accurate preset against the analytic anchors it was chosen on.
 
-Tolerances: the issue's goals where a coarse run can meet them (the piston's front peak at most
-1.10 of rho0 c0 V (1 + 2V/c0) at both depths and its plateau within 2 %; a still tank within
-1 %); for the coarse plate impact, bounds set from the measured figures with a margin (at
-dx = 0.04, 2026-12-15: acoustic mean 0.952, overshoot 1.037; the seed's scheme 0.875 and 1.465).
+Tolerances: the accurate preset's goals (docs/accuracy.md) where a coarse run can meet them
+(the piston's front peak at most 1.10 of rho0 c0 V (1 + 2V/c0) at both depths and its plateau
+within 2 %; a still tank within 1 %); for the coarse plate impact, bounds set from the measured
+figures with a margin (at dx = 0.04, 2026-12-15: acoustic mean 0.952, overshoot 1.037; the
+seed's scheme 0.875 and 1.465).
 """
 
 import subprocess

@@ -1,6 +1,6 @@
 """Physics against analytic anchors: hydrostatic tank, piston, and the 2D plate on two backends.
 
-Tolerances are those of the solver-core issue: hydrostatic pressure within 2 %, piston
+Tolerances are the solver's goals: hydrostatic pressure within 2 %, piston
 pressure rho0 c0 V (1 + 2V/c0) and front speed c0 within 5 %, backends within 5 %.
 """
 

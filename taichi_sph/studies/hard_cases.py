@@ -5,8 +5,8 @@ runs each in a process of its own on a Dask worker (cluster.py; one at a time by
 the table reports wall times) and writes hard_cases.md and hard_cases.json. Each case is a
 shipped scene plus overrides, so any one can be rerun with `taichi-sph run SCENE --set ...`.
 The tests run the same cases at dx = 0.04 (tests/test_hard_cases.py, in the test's process:
-HardCase.run); the README's table is this command at each scene's own resolution (plate2d
-dx = 0.01, hydrostatic2d dx = 0.02).
+HardCase.run); the table in docs/hard-cases.md is this command at each scene's own resolution
+(plate2d dx = 0.01, hydrostatic2d dx = 0.02).
 
 A case that blows up is a result, not a crash: its row says where and when. Each case's outcome
 is kept in DIR/cases/<name>.json (its log beside it), so a rerun with the same --dx and --arch
@@ -122,7 +122,7 @@ class FastIntoAerated(HardCase):
 
 class FastSchemeIntoAerated(HardCase):
     name = "verlet-c0.3-v7-aeration-1.6"
-    # the README's fast setting (the whole 2D impact in under a minute here) on the hardest
+    # the fast setting (docs/accuracy.md, The fast setting: the whole 2D impact in under a minute) on the hardest
     # impact: Verlet is neutrally stable where Euler grows, so it may take steps 3x the seed's
     settings = ("time.scheme=verlet", "time.cfl=0.3", *FastIntoAerated.settings)
     what = "the fast setting, Verlet at C = 0.3 (3x the seed's step), on the hardest impact (V = 7, 1.6 %)"
@@ -134,7 +134,7 @@ class RiemannWallIntoAerated(HardCase):
     # that meets the overshoot goal in all twelve cases, through the hardest impact
     settings = ("boundary.plate_ghost_velocity=plate", "boundary.plate_ghost_pressure=riemann",
                 *FastIntoAerated.settings)
-    what = "the Riemann wall on the plate's ghosts (README, Reproducing the paper) on the hardest impact"
+    what = "the Riemann wall on the plate's ghosts (docs/accuracy.md, The Riemann wall) on the hardest impact"
 
 
 class SeedStart(HardCase):

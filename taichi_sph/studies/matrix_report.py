@@ -194,7 +194,7 @@ def _goals_section(report: Report) -> list[str]:
     judged = [g for g in goals if g.met is not None]
     met = sum(bool(g.met) for g in judged)
     lines = ["## Accuracy goals", "",
-             "The goals of the reproduction (README, *Reproducing the paper*): the acoustic-phase "
+             "The goals of the reproduction (docs/reproduction.md, *Running it*): the acoustic-phase "
              f"mean within {MEAN_TOLERANCE_PURE * PERCENT:g} % of theory for pure water and "
              f"{MEAN_TOLERANCE_AERATED * PERCENT:g} % aerated, the overshoot at most {OVERSHOOT_LIMIT:g}, "
              f"and for pure water the {ACOUSTIC_PROBE} peak within {PEAK_TOLERANCE * PERCENT:g} % of the "

@@ -43,7 +43,7 @@ DEFAULT_THRESHOLD = 0.1
 # The acoustic check reads P2, the plate centre (scenes/plate2d.toml).
 ACOUSTIC_PROBE = "P2"
 
-# The accuracy goals of the seed-matrix reproduction (issue 3; docs/reproduction.md).
+# The accuracy goals of the seed-matrix reproduction (docs/reproduction.md, Running it).
 # The acoustic-phase mean is to be within these fractions of theory:
 MEAN_TOLERANCE_PURE = 0.05
 MEAN_TOLERANCE_AERATED = 0.10
@@ -189,7 +189,7 @@ def _within(case: CaseReport, goal: str, value: float | None, tolerance: float, 
 
 
 def goal_checks(case: CaseReport) -> list[GoalCheck]:
-    """The goals of issue 3 for one case: the acoustic-phase mean within 5 % of theory (pure
+    """The reproduction's goals for one case: the acoustic-phase mean within 5 % of theory (pure
     water) or 10 % (aerated); the overshoot at most 1.2; and for pure water the P2 peak within
     10 % of the experiment and each edge probe's peak closer to the experiment than the
     seed's (both as relative errors)."""
