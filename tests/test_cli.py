@@ -169,7 +169,8 @@ FP_ERROR = "taichi-sph: error: --fp 16: expected 32 or 64"
 
 
 @pytest.mark.parametrize("command", [["run", "hydrostatic2d"], ["bench"], ["view", "hydrostatic2d"],
-                                     ["sweep", "{out}"], ["study", "{out}"], ["hard-cases", "--out", "{out}"]])
+                                     ["render", "{out}.h5", "--out", "{out}.mp4"], ["sweep", "{out}"],
+                                     ["study", "{out}"], ["hard-cases", "--out", "{out}"]])
 def test_every_command_checks_arch_and_fp_alike(command, tmp_path, capsys):
     """One check of --arch and --fp (platform.backend.check_arch, parse_fp) for every command
     that takes them: the same one line, exit 2, before anything starts or is written."""
@@ -177,13 +178,13 @@ def test_every_command_checks_arch_and_fp_alike(command, tmp_path, capsys):
 
     args = [a.format(out=tmp_path / "out") for a in command]
     for option, value, message in (("--arch", "quantum", ARCH_ERROR), ("--fp", "16", FP_ERROR)):
-        if command[0] == "hard-cases" and option == "--fp":
-            continue  # hard-cases runs each case in both precisions: it has no --fp
+        if command[0] in ("hard-cases", "render") and option == "--fp":
+            continue  # no --fp: hard-cases runs its cases in both precisions, render reads a file
         with pytest.raises(SystemExit) as exit_status:
             cli.main([*args, option, value])
         assert exit_status.value.code == 2
         assert capsys.readouterr().err.strip() == message
-    assert not (tmp_path / "out").exists()
+    assert not list(tmp_path.iterdir())
 
 
 def test_missing_gpu_backend_is_an_error_not_a_fallback():

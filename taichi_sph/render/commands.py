@@ -17,6 +17,7 @@ import argparse
 import re
 from pathlib import Path
 
+from taichi_sph.platform import backend
 from taichi_sph.render.errors import usage_error
 from taichi_sph.render.options import (
     CAMERAS,
@@ -156,6 +157,7 @@ def hook_from_args(args, sim):
 
 def cmd_render(args) -> int:
     options = frame_options(args)  # options first: a bad value is reported before Taichi loads
+    backend.check_arch(args.arch)
     if args.plate_map:
         return _render_plate_map(args, options)
     out = Path(args.out) if args.out else Path("renders") / f"{Path(args.file).stem}.mp4"
@@ -189,7 +191,6 @@ def _render_plate_map(args, options: FrameOptions) -> int:
 
 def cmd_view(args) -> int:
     from taichi_sph.config import scene as scene_mod
-    from taichi_sph.platform import backend
     from taichi_sph.render.live import view
 
     options = frame_options(args)
