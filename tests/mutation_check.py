@@ -39,8 +39,13 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+# the accurate preset's terms need test_delta_sph (Fourtakas), test_integrators (symplectic) and
+# test_numerics_presets (Riemann dissipation); its 1 s still tank is left out (minutes on two
+# cores), the others caught each of those mutations (docs/mutation.md)
 DEFAULT_TESTS = ("tests/test_kernel.py tests/test_physics.py tests/test_viscosity.py tests/test_plate_ghosts.py "
-                 "tests/test_shepard.py")
+                 "tests/test_shepard.py tests/test_delta_sph.py tests/test_integrators.py "
+                 "tests/test_numerics_presets.py "
+                 "--deselect tests/test_numerics_presets.py::test_accurate_still_tank_stays_hydrostatic")
 CANARY = "mutation-check canary: the copy's taichi_sph was imported"
 FLUID, EOS, KERNEL, BOUNDARY, INTEGRATORS = (f"taichi_sph/sph/{name}.py"
                                              for name in ("fluid", "eos", "kernel", "boundary", "integrators"))
