@@ -15,7 +15,7 @@ from pathlib import Path
 
 from taichi_sph import __version__
 from taichi_sph.errors import EXIT_BLOWUP, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UsageError, UserError
-from taichi_sph.platform import awake, backend
+from taichi_sph.platform import awake
 from taichi_sph.render import commands as render_commands
 from taichi_sph.units import MS_PER_S
 
@@ -76,6 +76,7 @@ def cmd_run(args) -> int:
     from taichi_sph.config import scene as scene_mod
     from taichi_sph.io.hdf5 import check_writable, read_run
     from taichi_sph.io.runner import Interrupted, run
+    from taichi_sph.platform import backend
     from taichi_sph.sph.solver import BlowUp
 
     overrides = list(args.set)
@@ -193,6 +194,7 @@ def cmd_report(args) -> int:
 
 def cmd_bench(args) -> int:
     from taichi_sph.io.hdf5 import to_json
+    from taichi_sph.platform import backend
     from taichi_sph.studies.bench import as_dict, run_bench
 
     if args.dx is not None and not args.dx > 0:
