@@ -75,3 +75,33 @@ def test_the_docs_scripts_imports_are_declared():
     declared = names(meta["dependencies"]) | names(meta["optional-dependencies"]["docs"])
     for module, files in third_party_imports(ROOT / "docs").items():
         assert DISTRIBUTION.get(module) in declared, f"{module} (imported by {sorted(files)}) is not declared"
+
+
+def test_run_report_and_render_need_no_dask(tmp_path):
+    """The base install's commands with Dask made unimportable (as where the cluster extra is
+    not installed): run and report complete, and a sweep says which extra it needs."""
+    import subprocess
+
+    out = tmp_path / "still.h5"
+    blocker = ("import sys\n"
+               "class NoDask:\n"
+               "    def find_spec(self, name, path=None, target=None):\n"
+               "        if name.split('.')[0] in ('dask', 'distributed', 'dask_jobqueue'):\n"
+               "            raise ModuleNotFoundError(f'No module named {name!r}')\n"
+               "sys.meta_path.insert(0, NoDask())\n"
+               "from taichi_sph import cli\n"
+               "sys.exit(cli.main(sys.argv[1:]))\n")
+
+    def taichi_sph(*args):
+        return subprocess.run([sys.executable, "-c", blocker, *args], cwd=tmp_path, capture_output=True, text=True,
+                              timeout=300)
+
+    done = taichi_sph("run", "hydrostatic2d", "--set", "time.end=0.002", "--out", str(out), "--quiet",
+                      "--keep-awake", "off")
+    assert done.returncode == 0, done.stderr
+    done = taichi_sph("report", str(out))
+    assert done.returncode == 0 and "mid_depth" in done.stdout, done.stderr
+    done = taichi_sph("render", "--help")
+    assert done.returncode == 0, done.stderr
+    done = taichi_sph("sweep", str(tmp_path / "sweep"))
+    assert done.returncode == 2 and 'pip install "taichi-sph[cluster]"' in done.stderr, done.stderr
