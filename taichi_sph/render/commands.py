@@ -17,6 +17,7 @@ import argparse
 import re
 from pathlib import Path
 
+from taichi_sph.platform import backend
 from taichi_sph.render.errors import usage_error
 from taichi_sph.render.options import (
     CAMERAS,
@@ -131,12 +132,6 @@ def _choice(option: str, value: str, choices: tuple[str, ...]) -> str:
     return value
 
 
-def _fp(text: str) -> int:
-    if text not in ("32", "64"):
-        raise usage_error(f"--fp {text}: expected 32 or 64")
-    return int(text)
-
-
 def hook_from_args(args, sim):
     """A MovieHook for `run --movie/--stills`, or None when neither was given.
 
@@ -162,6 +157,7 @@ def hook_from_args(args, sim):
 
 def cmd_render(args) -> int:
     options = frame_options(args)  # options first: a bad value is reported before Taichi loads
+    backend.check_arch(args.arch)
     if args.plate_map:
         return _render_plate_map(args, options)
     out = Path(args.out) if args.out else Path("renders") / f"{Path(args.file).stem}.mp4"
@@ -195,7 +191,6 @@ def _render_plate_map(args, options: FrameOptions) -> int:
 
 def cmd_view(args) -> int:
     from taichi_sph.config import scene as scene_mod
-    from taichi_sph.platform import backend
     from taichi_sph.render.live import view
 
     options = frame_options(args)
@@ -214,7 +209,7 @@ def cmd_view(args) -> int:
             raise usage_error(f"--screenshot {shot}: cannot create the folder {shot.parent} "
                               f"({exc.strerror or exc})") from None
     scene = scene_mod.load(args.scene, list(args.set))
-    backend.init(args.arch, _fp(args.fp))
+    backend.init(backend.check_arch(args.arch), backend.parse_fp(args.fp))
     result = view(scene, size=options.size, options=options, max_frames=max_frames, screenshot=args.screenshot)
     print(f"{scene.info.name}: {result['frames']} frames, {result['steps']} steps, t = {result['time']:.6g} s")
     if args.screenshot:

@@ -44,8 +44,7 @@ import numpy as np
 from taichi_sph.analysis import series
 from taichi_sph.config.scene import PRESETS
 from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
-from taichi_sph.platform import awake
-from taichi_sph.platform.backend import ARCHES
+from taichi_sph.platform import awake, backend
 from taichi_sph.studies import cases, cluster
 from taichi_sph.studies.reference import load_reference
 from taichi_sph.studies.tables import markdown_table
@@ -385,7 +384,7 @@ def piston_height(spec: CaseSpec) -> float | None:
     """A taller tank where the piston scene's (1.1 m) leaves no kernel support above the
     plate at this dx (dx = 0.04 needs 1.14 m); None where the scene's is enough. Gravity is
     off in the piston scene and the plate spans the tank, so the air above is inert."""
-    from taichi_sph.config.scene import tomllib
+    from taichi_sph.config.tomlcompat import tomllib
 
     raw = tomllib.loads(spec.scene_path().read_text())
     h_over_dx = spec.h_over_dx if spec.h_over_dx is not None else raw.get("resolution", {}).get("h_over_dx", 1.3)
@@ -745,10 +744,8 @@ def study_notes(rows: list[dict], arch: str, fp: str, jobs: int | None) -> list[
 
 
 def cmd_study(args) -> int:
-    if args.fp not in ("32", "64"):
-        raise UsageError(f"--fp {args.fp}: expected 32 or 64")
-    if args.arch not in ARCHES:
-        raise UsageError(f"--arch {args.arch}: expected one of {', '.join(ARCHES)}")
+    backend.parse_fp(args.fp)
+    backend.check_arch(args.arch)
     awake.check_mode(args.keep_awake)
     cluster.check_options(args)
     specs = specs_from_args(args)
