@@ -93,10 +93,10 @@ def test_scenes_without_air_have_no_air_phase():
 
 
 def test_gas_piston_scene_reaches_its_three_values():
-    s = load_air("gaspiston2d", "tank.water_depth=0.8", "air.layer=0.25", "fluid.initial_speed=3")
+    s = load_air("gaspiston2d", "tank.water_depth=0.8", "air.layer=0.24", "fluid.initial_speed=3")
     water, air_pos = s.fluid_lattice(), s.air_lattice()
-    assert air_pos[:, -1].max() < 0.25 < water[:, -1].min()
-    assert water[:, -1].max() == pytest.approx(0.25 + 0.8 - s.resolution.dx / 2)
+    assert air_pos[:, -1].max() < 0.24 < water[:, -1].min()
+    assert water[:, -1].max() == pytest.approx(0.24 + 0.8 - s.resolution.dx / 2)
     position, velocity, density = air.initial_state(s)
     assert np.all(velocity[: s.n_water, -1] == -3.0) and np.all(velocity[s.n_water:] == 0.0)
     assert np.all(density[s.n_water:] == pytest.approx(1.2))  # gravity off: the air at p0
