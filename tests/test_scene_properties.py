@@ -260,11 +260,14 @@ def mutations(draw, raw: dict) -> list[str]:
         section = draw(st.sampled_from(sections))
         declared = {f.name for f in dataclasses.fields(SECTIONS[section])}
         name = draw(name_texts.filter(lambda n: n not in declared))
+        existed = section in raw
         table = _table(raw, section)
         if table is None:
             return []
         table[name] = draw(values)
-        return [f"{section}.{name}", f"{section}.{name!r}"]
+        # a section brought in by the key may be refused for a key it lacks, once a later
+        # mutation drops the unknown one again
+        return [f"{section}.{name}", f"{section}.{name!r}"] + ([] if existed else [f"{section}."])
     if kind == "unknown_section":
         name = draw(name_texts.filter(lambda n: n not in SECTIONS and n != "probes"))
         raw[name] = draw(values | st.dictionaries(name_texts, values, max_size=2))
