@@ -58,6 +58,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--steps", type=int, default=200, help="timed steps (default 200)")
     bench.add_argument("--warmup", type=int, default=20, help="untimed steps first (default 20)")
     bench.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene key")
+    bench.add_argument("--yardstick", action="store_true",
+                       help="also time a plain WCSPH loop on the same lattice, alternating with the solver, "
+                            "and give the ratio")
     bench.add_argument("--json", action="store_true", help="machine-readable output")
     backend_args(bench)
 
@@ -206,7 +209,8 @@ def cmd_bench(args) -> int:
     if args.dx is not None and not args.dx > 0:
         raise UsageError(f"--dx {args.dx}: expected a positive spacing in metres")
     awake.start_backend(args.arch, _fp(args.fp), args.keep_awake)
-    result = run_bench(args.case, dx=args.dx, steps=args.steps, warmup=args.warmup, overrides=args.set)
+    result = run_bench(args.case, dx=args.dx, steps=args.steps, warmup=args.warmup, overrides=args.set,
+                       yardstick=args.yardstick)
     print(to_json(as_dict(result)) if args.json else "\n".join(result.lines()))
     return 0
 

@@ -58,3 +58,27 @@ def test_bench_phases_are_the_steps_passes_in_order():
 
     assert tuple(p for p in PHASES if p in STEP_PASSES) == STEP_PASSES
     assert set(PHASES) - set(STEP_PASSES) == {"grid", "host", "output"}
+
+
+def test_bench_yardstick_json_gives_both_figures_and_their_ratio():
+    proc = subprocess.run([sys.executable, "-m", "taichi_sph", "bench", "--case", "plate2d", "--dx", "0.04",
+                           "--steps", "25", "--warmup", "5", "--yardstick", "--json"],
+                          capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout[proc.stdout.index("{"):])
+    for name in ("particle_steps_per_s", "fastest_block_particle_steps_per_s", "yardstick_particle_steps_per_s",
+                 "yardstick_fastest_block_particle_steps_per_s", "yardstick_compile_s"):
+        assert result[name] > 0, name
+    assert result["over_yardstick"] == pytest.approx(
+        result["particle_steps_per_s"] / result["yardstick_particle_steps_per_s"])
+    assert result["fastest_block_over_yardstick"] == pytest.approx(
+        result["fastest_block_particle_steps_per_s"] / result["yardstick_fastest_block_particle_steps_per_s"])
+
+
+def test_bench_without_yardstick_leaves_its_fields_empty():
+    from taichi_sph.studies.bench import BenchResult
+
+    names = {"yardstick_compile_s", "yardstick_particle_steps_per_s", "yardstick_fastest_block_particle_steps_per_s",
+             "over_yardstick", "fastest_block_over_yardstick"}
+    defaults = {f.name: f.default for f in BenchResult.__dataclass_fields__.values() if f.name in names}
+    assert defaults == dict.fromkeys(names)

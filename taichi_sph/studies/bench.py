@@ -8,6 +8,11 @@ device sync around it, which gives the time split. Reported: particles (fluid, g
 mean neighbours, steps/s, particle-steps/s (fluid particles x steps / wall time), the
 phase split, and memory (host peak RSS; device memory as the bytes of the fields allocated,
 which is what the backend holds for the particles and the grid).
+
+With `yardstick`, a plain WCSPH loop on the same lattice (yardstick.py) runs in the same
+process, its blocks of BLOCK steps alternating with the solver's (the solver first in even
+blocks, the yardstick first in odd ones), and the result holds both figures and their
+ratio: a speed that compares across machines, since both loops meet the same CPU and load.
 """
 
 from __future__ import annotations
@@ -57,6 +62,13 @@ class BenchResult:
     device_field_mb: float = 0.0
     device_bytes_per_particle: float = 0.0
     cpus_kept_awake: int = 0  # spinners that ran during the timing (awake.py)
+    # with --yardstick: the plain loop's figures, timed in blocks alternating with the solver's,
+    # and the solver's over the plain loop's (mean and fastest block)
+    yardstick_compile_s: float | None = None
+    yardstick_particle_steps_per_s: float | None = None
+    yardstick_fastest_block_particle_steps_per_s: float | None = None
+    over_yardstick: float | None = None
+    fastest_block_over_yardstick: float | None = None
 
     def lines(self) -> list[str]:
         awake = f"; {self.cpus_kept_awake} idle CPUs kept awake" if self.cpus_kept_awake else ""
@@ -74,6 +86,12 @@ class BenchResult:
             if name in self.phase_s:
                 share = self.phase_s[name] / self.phase_total_s if self.phase_total_s else 0
                 out.append(f"    {name:<10} {1e3 * self.phase_s[name]:8.3f} ms  {100 * share:5.1f} %")
+        if self.over_yardstick is not None:
+            out += [f"  yardstick (a plain WCSPH loop, alternating blocks with the above; compile "
+                    f"{self.yardstick_compile_s:.2f} s): {self.yardstick_particle_steps_per_s:.3g} particle-steps/s, "
+                    f"fastest block {self.yardstick_fastest_block_particle_steps_per_s:.3g}",
+                    f"  over the yardstick: {self.over_yardstick:.2f}x mean, "
+                    f"{self.fastest_block_over_yardstick:.2f}x fastest block"]
         out.append(f"  memory: host peak {self.host_peak_rss_mb:.0f} MB; device fields {self.device_field_mb:.1f} MB "
                    f"({self.device_bytes_per_particle:.0f} B per fluid particle)")
         return out
@@ -91,7 +109,7 @@ def resolve_case(case: str) -> Path:
 
 
 def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: int = 20,
-              overrides: list[str] = ()) -> BenchResult:
+              overrides: list[str] = (), yardstick: bool = False) -> BenchResult:
     """Benchmark `case` on the current backend (call backend.init first)."""
     import taichi as ti
 
@@ -128,22 +146,29 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
             break
     ti.sync()
 
+    plain = None
+    if yardstick:
+        from taichi_sph.studies import yardstick as yardstick_mod
+
+        start = clock.perf_counter()
+        plain = yardstick_mod.for_scene(s)
+        plain.step()  # compiles
+        ti.sync()
+        yardstick_compile_s = clock.perf_counter() - start
+        for _ in range(warmup):
+            plain.step()
+
     builds_before = sim.list_builds
-    start = clock.perf_counter()
-    fastest = np.inf
-    block_start, in_block = start, 0
-    for _ in range(steps):
-        _step(sim)
-        in_block += 1
-        if in_block == BLOCK:
-            ti.sync()
-            now = clock.perf_counter()
-            fastest = min(fastest, (now - block_start) / BLOCK)
-            block_start, in_block = now, 0
-    ti.sync()
-    wall = clock.perf_counter() - start
-    if not np.isfinite(fastest):  # fewer steps than a block
-        fastest = wall / steps
+    solver_blocks, plain_blocks = [], []  # (steps, seconds) of each timed block
+    for block, size in enumerate(_blocks(steps)):
+        if plain is not None and block % 2 == 1:
+            plain_blocks.append((size, _timed_block(plain.step, size)))
+        solver_blocks.append((size, _timed_block(lambda: _step(sim), size)))
+        if plain is not None and block % 2 == 0:
+            plain_blocks.append((size, _timed_block(plain.step, size)))
+    wall, fastest = _wall_and_fastest(solver_blocks)
+    if plain is not None and not plain.finite():
+        raise RuntimeError("the yardstick's state is no longer finite")
 
     phase = defaultdict(float)
 
@@ -184,7 +209,44 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
         phase_total_s=sum(per_step.values()) + output, phased_step_s=phased_wall / steps + output,
         host_peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         device_field_mb=field_bytes / 2 ** 20, device_bytes_per_particle=field_bytes / counts["fluid"],
-        cpus_kept_awake=awake.running())
+        cpus_kept_awake=awake.running(),
+        **(_yardstick_fields(counts["fluid"], steps, wall, fastest, plain_blocks, yardstick_compile_s)
+           if plain is not None else {}))
+
+
+def _yardstick_fields(fluid, steps, wall, fastest, plain_blocks, compile_s) -> dict:
+    plain_wall, plain_fastest = _wall_and_fastest(plain_blocks)
+    rate, fastest_rate = fluid * steps / plain_wall, fluid / plain_fastest
+    return dict(yardstick_compile_s=compile_s, yardstick_particle_steps_per_s=rate,
+                yardstick_fastest_block_particle_steps_per_s=fastest_rate,
+                over_yardstick=(fluid * steps / wall) / rate,
+                fastest_block_over_yardstick=(fluid / fastest) / fastest_rate)
+
+
+def _wall_and_fastest(blocks) -> tuple[float, float]:
+    """Total seconds of (steps, seconds) blocks, and the step time of the fastest full block
+    (the mean step when no block is full)."""
+    wall = sum(seconds for _, seconds in blocks)
+    full = [seconds / size for size, seconds in blocks if size == BLOCK]
+    return wall, min(full) if full else wall / sum(size for size, _ in blocks)
+
+
+def _blocks(steps: int):
+    """Sizes of the timed blocks: BLOCK steps each, the remainder last."""
+    full, rest = divmod(steps, BLOCK)
+    return [BLOCK] * full + ([rest] if rest else [])
+
+
+def _timed_block(step, size: int) -> float:
+    """Seconds for `size` calls of step(), from a synced device to a synced device."""
+    import taichi as ti
+
+    ti.sync()
+    start = clock.perf_counter()
+    for _ in range(size):
+        step()
+    ti.sync()
+    return clock.perf_counter() - start
 
 
 def _step(sim, timer=None):
