@@ -61,6 +61,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--yardstick", action="store_true",
                        help="also time a plain WCSPH loop on the same lattice, alternating with the solver, "
                             "and give the ratio")
+    bench.add_argument("--schedule", choices=("striped", "full"),
+                       help="the pair schedule: each pair once in stripes, or from both sides "
+                            "(default: striped on a CPU, full on a GPU)")
     bench.add_argument("--json", action="store_true", help="machine-readable output")
     backend_args(bench)
 
@@ -210,7 +213,7 @@ def cmd_bench(args) -> int:
         raise UsageError(f"--dx {args.dx}: expected a positive spacing in metres")
     awake.start_backend(args.arch, _fp(args.fp), args.keep_awake)
     result = run_bench(args.case, dx=args.dx, steps=args.steps, warmup=args.warmup, overrides=args.set,
-                       yardstick=args.yardstick)
+                       yardstick=args.yardstick, schedule=args.schedule)
     print(to_json(as_dict(result)) if args.json else "\n".join(result.lines()))
     return 0
 

@@ -7,8 +7,8 @@ import sys
 import pytest
 from conftest import ROOT
 
-FIELDS = ("case", "arch", "fp", "dx", "fluid", "ghosts", "mean_neighbours", "steps", "compile_s", "warmup_steps",
-          "wall_s",
+FIELDS = ("case", "arch", "fp", "dx", "schedule", "fluid", "ghosts", "mean_neighbours", "steps", "compile_s",
+          "warmup_steps", "wall_s",
           "steps_per_s", "particle_steps_per_s", "fastest_block_step_s", "fastest_block_particle_steps_per_s",
           "skin_over_dx", "steps_per_list_build",
           "phase_s", "phase_total_s", "phased_step_s",
@@ -24,6 +24,7 @@ def test_bench_json_has_every_field_and_phases_add_up():
     for name in FIELDS:
         assert name in result, name
     assert result["fluid"] == 150 * 25 and result["ghosts"] > 0
+    assert result["schedule"] == "striped"  # the cpu backend's default
     from taichi_sph.platform import awake
     assert result["cpus_kept_awake"] == (awake.cpu_count() if awake.wanted("auto", True) else 0)
     assert result["particle_steps_per_s"] > 0 and result["steps"] == 30
@@ -62,10 +63,11 @@ def test_bench_phases_are_the_steps_passes_in_order():
 
 def test_bench_yardstick_json_gives_both_figures_and_their_ratio():
     proc = subprocess.run([sys.executable, "-m", "taichi_sph", "bench", "--case", "plate2d", "--dx", "0.04",
-                           "--steps", "25", "--warmup", "5", "--yardstick", "--json"],
+                           "--steps", "25", "--warmup", "5", "--yardstick", "--schedule", "full", "--json"],
                           capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout[proc.stdout.index("{"):])
+    assert result["schedule"] == "full"
     for name in ("particle_steps_per_s", "fastest_block_particle_steps_per_s", "yardstick_particle_steps_per_s",
                  "yardstick_fastest_block_particle_steps_per_s", "yardstick_compile_s"):
         assert result[name] > 0, name

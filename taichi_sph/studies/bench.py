@@ -40,6 +40,7 @@ class BenchResult:
     arch_started: str
     fp: int
     dx: float
+    schedule: str  # the pair schedule (sph/fluid.py): the backend's default, or --schedule
     fluid: int
     ghosts: int
     mean_neighbours: float
@@ -72,7 +73,8 @@ class BenchResult:
 
     def lines(self) -> list[str]:
         awake = f"; {self.cpus_kept_awake} idle CPUs kept awake" if self.cpus_kept_awake else ""
-        out = [f"case {self.case} on {self.arch} ({self.arch_started}), f{self.fp}, dx = {self.dx:g} m{awake}",
+        out = [f"case {self.case} on {self.arch} ({self.arch_started}), f{self.fp}, dx = {self.dx:g} m, "
+               f"{self.schedule} pair schedule{awake}",
                f"  particles: {self.fluid} fluid, {self.ghosts} ghosts; {self.mean_neighbours:.1f} neighbours each",
                f"  neighbour lists: skin {self.skin_over_dx:g} dx, rebuilt every {self.steps_per_list_build:.1f} steps",
                f"  compile {self.compile_s:.2f} s, {self.warmup_steps} warm-up steps; "
@@ -109,8 +111,9 @@ def resolve_case(case: str) -> Path:
 
 
 def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: int = 20,
-              overrides: list[str] = (), yardstick: bool = False) -> BenchResult:
-    """Benchmark `case` on the current backend (call backend.init first)."""
+              overrides: list[str] = (), yardstick: bool = False, schedule: str | None = None) -> BenchResult:
+    """Benchmark `case` on the current backend (call backend.init first); `schedule` the
+    pair schedule (None: the backend's, striped on a CPU, full on a GPU)."""
     import taichi as ti
 
     from taichi_sph.config import scene as scene_mod
@@ -125,7 +128,7 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
     be = backend.current()
 
     start = clock.perf_counter()
-    sim = Simulation(s)
+    sim = Simulation(s, schedule=schedule)
     sim.step()  # compiles the fused step
     ti.sync()
     compile_s = clock.perf_counter() - start
@@ -199,7 +202,8 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
     field_bytes = sim.memory_bytes()
     return BenchResult(
         case=s.info.name if Path(case).suffix != ".toml" else str(case), arch=be.arch, arch_started=be.started,
-        fp=be.fp, dx=s.resolution.dx, fluid=counts["fluid"], ghosts=counts["ghosts"],
+        fp=be.fp, dx=s.resolution.dx, schedule="striped" if sim.fluid.striped else "full",
+        fluid=counts["fluid"], ghosts=counts["ghosts"],
         skin_over_dx=s.resolution.skin_over_dx,
         steps_per_list_build=2 * steps / max(builds_in_timed_steps, 1),
         mean_neighbours=neighbours, steps=steps, compile_s=compile_s, warmup_steps=warm_steps, wall_s=wall,
