@@ -48,6 +48,33 @@ def test_modes(monkeypatch):
         awake.wanted("sometimes", on_cpu_backend=True)
 
 
+def test_auto_keeps_the_spinners_only_for_a_clear_gain_measured_alternately():
+    calls = []
+
+    def timings(on_seconds, off_seconds):
+        def seconds(on):
+            calls.append(on)
+            return on_seconds if on else off_seconds
+        return seconds
+
+    assert awake.spinners_help(timings(0.6, 1.0))  # a woken CPU's halt avoided: 0.6 of the time
+    assert not awake.spinners_help(timings(0.9, 1.0))  # within the margin: not worth the power
+    assert not awake.spinners_help(timings(1.2, 1.0))
+    # on and off alternate (on, off, off, on, ...), as many runs of each
+    assert calls[:4] == [True, False, False, True] and calls.count(True) == calls.count(False)
+
+
+def test_auto_runs_its_measurement_and_keeps_or_stops_the_spinners(monkeypatch):
+    monkeypatch.setattr(awake, "wanted", lambda mode, on_cpu_backend: True)
+    try:
+        monkeypatch.setattr(awake, "spinners_help", lambda seconds: False)
+        assert awake.start("auto", on_cpu_backend=True) == 0 and awake.running() == 0
+        monkeypatch.setattr(awake, "spinners_help", lambda seconds: True)
+        assert awake.start("auto", on_cpu_backend=True) == awake.cpu_count() == awake.running()
+    finally:
+        awake.stop()
+
+
 @linux_only
 def test_spinners_run_at_idle_priority_and_stop():
     assert awake.running() == 0

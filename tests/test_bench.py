@@ -26,7 +26,8 @@ def test_bench_json_has_every_field_and_phases_add_up():
     assert result["fluid"] == 150 * 25 and result["ghosts"] > 0
     assert result["schedule"] == "striped"  # the cpu backend's default
     from taichi_sph.platform import awake
-    assert result["cpus_kept_awake"] == (awake.cpu_count() if awake.wanted("auto", True) else 0)
+    # auto: spinners on a virtual machine's cpu backend if a start-up measurement finds they help
+    assert result["cpus_kept_awake"] in ((0, awake.cpu_count()) if awake.wanted("auto", True) else (0,))
     assert result["particle_steps_per_s"] > 0 and result["steps"] == 30
     # --warmup 5 is extended until a fused and a split step have run the Shepard filter
     # (every 10 steps: steps 10 and 20), so no kernel compiles inside the timing

@@ -35,7 +35,7 @@ def test_run_writes_a_complete_file(plate_run):
         assert f.attrs["status"] == "complete"
         assert f.attrs["version"] and f.attrs["arch"] == "cpu" and f.attrs["fp"] == 32
         from taichi_sph.platform import awake
-        assert f.attrs["cpus_kept_awake"] == (awake.cpu_count() if awake.wanted("auto", True) else 0)
+        assert f.attrs["cpus_kept_awake"] in ((0, awake.cpu_count()) if awake.wanted("auto", True) else (0,))
         assert f.attrs["h"] == pytest.approx(0.052) and f.attrs["particle_mass"] == pytest.approx(1.6)
         assert f["scene"].attrs["resolution.dx"] == pytest.approx(0.04)
         assert "[plate]" in f["scene/text"][()].decode()

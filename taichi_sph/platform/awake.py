@@ -16,9 +16,15 @@ it is off on bare metal unless asked for. It gains most where loops are short (t
 60,000 particles: 1.3-1.9x on a 2-vCPU KVM guest) and nothing where they are long (240,000;
 docs/performance.md).
 
-Modes (`--keep-awake`, default $TAICHI_SPH_KEEP_AWAKE, else "auto"): "auto" (on for the cpu
-backend on a virtual machine, i.e. when /proc/cpuinfo has the "hypervisor" flag), "on",
-"off". The spinners end with this process (atexit, and each also watches its parent).
+Modes (`--keep-awake`, default $TAICHI_SPH_KEEP_AWAKE, else "auto"): "on", "off", and "auto":
+for the cpu backend on a virtual machine (/proc/cpuinfo has the "hypervisor" flag) with more
+than one CPU, a start-up measurement decides. Whether waking a CPU is slow is the host's
+property, not the CPU model's: on a 2-vCPU Intel Xeon KVM guest the spinners made the seed's
+step 1.3-1.9x faster, on a 2-vCPU AMD EPYC KVM guest they gained nothing
+(docs/performance.md). So `auto` times a probe shaped like the step (many short parallel
+loops, a host sync after each launch) with the spinners off and on, alternately, and keeps
+them only if they shorten it by a clear margin (`SPINNER_GAIN`). The spinners end with this
+process (atexit, and each also watches its parent).
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import atexit
 import os
 import subprocess
 import sys
+import time
 
 MODES = ("auto", "on", "off")
 ENV = "TAICHI_SPH_KEEP_AWAKE"
@@ -52,6 +59,14 @@ while os.getppid() == parent:
 
 _spinners: list[subprocess.Popen] = []
 
+# `auto` keeps the spinners when the probe's fastest run with them is at most this fraction
+# of its fastest run without: a clear gain, not the noise of a shared machine
+SPINNER_GAIN = 0.85
+PROBE_TRIALS = 5  # runs of the probe with and without spinners, alternated
+PROBE_LAUNCHES = 5  # launches per run, each followed by a sync
+PROBE_SIZE = 65536  # iterations of each of the probe kernel's parallel loops
+PROBE_LOOPS = 16
+
 
 def on_virtual_machine() -> bool:
     try:
@@ -75,7 +90,8 @@ def check_mode(mode: str) -> None:
 
 
 def wanted(mode: str, on_cpu_backend: bool) -> bool:
-    """Should spinners run for `mode` on this machine and backend?"""
+    """May spinners run for `mode` on this machine and backend? (With "auto", the start-up
+    measurement then decides: `start`.)"""
     check_mode(mode)
     if mode == "auto":
         return on_cpu_backend and on_virtual_machine() and cpu_count() > 1
@@ -83,16 +99,77 @@ def wanted(mode: str, on_cpu_backend: bool) -> bool:
 
 
 def start(mode: str, on_cpu_backend: bool) -> int:
-    """Start one spinner per CPU if `mode` asks for it (once per process); return how many run."""
+    """Start one spinner per CPU if `mode` asks for it (once per process); return how many run.
+    With "auto", only if the start-up measurement finds that they help (Taichi started)."""
     if not wanted(mode, on_cpu_backend):
         return len(_spinners)
     if not _spinners:
-        for _ in range(cpu_count()):
-            _spinners.append(subprocess.Popen([sys.executable, "-S", "-c", _SPIN, str(os.getpid())],
-                                              stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                              stderr=subprocess.DEVNULL, close_fds=True))
-        atexit.register(stop)
+        _spawn()
+        if mode == "auto" and not spinners_help(_probe_seconds):
+            stop()
     return len(_spinners)
+
+
+def _spawn() -> None:
+    for _ in range(cpu_count()):
+        _spinners.append(subprocess.Popen([sys.executable, "-S", "-c", _SPIN, str(os.getpid())],
+                                          stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                          stderr=subprocess.DEVNULL, close_fds=True))
+    atexit.register(stop)
+
+
+def spinners_help(seconds) -> bool:
+    """The start-up decision: seconds(on) times the probe with the spinners on or off (the
+    spinners running when called); alternated PROBE_TRIALS times, fastest against fastest."""
+    times = {True: [], False: []}
+    for trial in range(PROBE_TRIALS):
+        for on in ((True, False) if trial % 2 == 0 else (False, True)):
+            times[on].append(seconds(on))
+    return min(times[True]) <= SPINNER_GAIN * min(times[False])
+
+
+def _probe_seconds(on: bool) -> float:
+    """Seconds for PROBE_LAUNCHES launches of the probe kernel, each synced, with the spinners
+    on or off (suspended: SIGSTOP, SIGCONT)."""
+    import signal
+
+    import taichi as ti
+
+    kernel = _probe_kernel()
+    for spinner in _spinners:
+        os.kill(spinner.pid, signal.SIGCONT if on else signal.SIGSTOP)
+    time.sleep(0.02)  # let a woken spinner reach its loop
+    kernel()
+    ti.sync()
+    start = time.perf_counter()
+    for _ in range(PROBE_LAUNCHES):
+        kernel()
+        ti.sync()
+    seconds = time.perf_counter() - start
+    for spinner in _spinners:
+        os.kill(spinner.pid, signal.SIGCONT)
+    return seconds
+
+
+_probe = None
+
+
+def _probe_kernel():
+    """A kernel shaped like the step's: PROBE_LOOPS short parallel loops, one after the other."""
+    global _probe
+    if _probe is None:
+        import taichi as ti
+
+        values = ti.field(ti.f32, PROBE_SIZE)
+
+        @ti.kernel
+        def probe():
+            for _ in ti.static(range(PROBE_LOOPS)):
+                for i in values:
+                    values[i] = 0.5 * values[i] + 1.0
+
+        _probe = probe
+    return _probe
 
 
 def stop() -> None:
@@ -112,7 +189,8 @@ def add_option(parser) -> None:
     default = os.environ.get(ENV, "auto")  # checked when used (`wanted`), with a clear error
     parser.add_argument("--keep-awake", default=default, choices=MODES,
                         help="keep idle CPUs from halting between Taichi's parallel loops: auto "
-                             "= on for the cpu backend on a virtual machine; on; off "
+                             "= on for the cpu backend on a virtual machine if a start-up measurement "
+                             "finds it faster; on; off "
                              f"(default ${ENV}, else auto)")
 
 
