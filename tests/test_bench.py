@@ -12,7 +12,7 @@ FIELDS = ("case", "arch", "fp", "dx", "schedule", "fluid", "ghosts", "mean_neigh
           "steps_per_s", "particle_steps_per_s", "fastest_block_step_s", "fastest_block_particle_steps_per_s",
           "skin_over_dx", "steps_per_list_build",
           "phase_s", "phase_total_s", "phased_step_s",
-          "host_peak_rss_mb", "device_field_mb", "device_bytes_per_particle", "cpus_kept_awake")
+          "host_peak_rss_mb", "device_field_mb", "device_bytes_per_particle", "cpus_kept_awake", "cpu_s_per_step")
 
 
 def test_bench_json_has_every_field_and_phases_add_up():
@@ -76,12 +76,14 @@ def test_bench_yardstick_json_gives_both_figures_and_their_ratio():
         result["particle_steps_per_s"] / result["yardstick_particle_steps_per_s"])
     assert result["fastest_block_over_yardstick"] == pytest.approx(
         result["fastest_block_particle_steps_per_s"] / result["yardstick_fastest_block_particle_steps_per_s"])
+    assert result["cpu_s_per_step"] > 0 and result["yardstick_cpu_s_per_step"] > 0
+    assert result["cpu_over_yardstick"] == pytest.approx(result["yardstick_cpu_s_per_step"] / result["cpu_s_per_step"])
 
 
 def test_bench_without_yardstick_leaves_its_fields_empty():
     from taichi_sph.studies.bench import BenchResult
 
     names = {"yardstick_compile_s", "yardstick_particle_steps_per_s", "yardstick_fastest_block_particle_steps_per_s",
-             "over_yardstick", "fastest_block_over_yardstick"}
+             "over_yardstick", "fastest_block_over_yardstick", "yardstick_cpu_s_per_step", "cpu_over_yardstick"}
     defaults = {f.name: f.default for f in BenchResult.__dataclass_fields__.values() if f.name in names}
     assert defaults == dict.fromkeys(names)

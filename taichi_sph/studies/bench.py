@@ -63,6 +63,9 @@ class BenchResult:
     device_field_mb: float = 0.0
     device_bytes_per_particle: float = 0.0
     cpus_kept_awake: int = 0  # spinners that ran during the timing (awake.py)
+    # CPU seconds of this process (all its threads) per timed step: the work, which other
+    # jobs on the machine disturb less than the wall time
+    cpu_s_per_step: float = 0.0
     # with --yardstick: the plain loop's figures, timed in blocks alternating with the solver's,
     # and the solver's over the plain loop's (mean and fastest block)
     yardstick_compile_s: float | None = None
@@ -70,6 +73,8 @@ class BenchResult:
     yardstick_fastest_block_particle_steps_per_s: float | None = None
     over_yardstick: float | None = None
     fastest_block_over_yardstick: float | None = None
+    yardstick_cpu_s_per_step: float | None = None
+    cpu_over_yardstick: float | None = None  # the yardstick's CPU seconds per step over the solver's
 
     def lines(self) -> list[str]:
         awake = f"; {self.cpus_kept_awake} idle CPUs kept awake" if self.cpus_kept_awake else ""
@@ -93,7 +98,9 @@ class BenchResult:
                     f"{self.yardstick_compile_s:.2f} s): {self.yardstick_particle_steps_per_s:.3g} particle-steps/s, "
                     f"fastest block {self.yardstick_fastest_block_particle_steps_per_s:.3g}",
                     f"  over the yardstick: {self.over_yardstick:.2f}x mean, "
-                    f"{self.fastest_block_over_yardstick:.2f}x fastest block"]
+                    f"{self.fastest_block_over_yardstick:.2f}x fastest block, {self.cpu_over_yardstick:.2f}x "
+                    f"in CPU time ({1e3 * self.cpu_s_per_step:.2f} against "
+                    f"{1e3 * self.yardstick_cpu_s_per_step:.2f} ms per step)"]
         out.append(f"  memory: host peak {self.host_peak_rss_mb:.0f} MB; device fields {self.device_field_mb:.1f} MB "
                    f"({self.device_bytes_per_particle:.0f} B per fluid particle)")
         return out
@@ -162,14 +169,15 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
             plain.step()
 
     builds_before = sim.list_builds
-    solver_blocks, plain_blocks = [], []  # (steps, seconds) of each timed block
+    solver_blocks, plain_blocks = [], []  # (steps, wall seconds, CPU seconds) of each timed block
     for block, size in enumerate(_blocks(steps)):
         if plain is not None and block % 2 == 1:
-            plain_blocks.append((size, _timed_block(plain.step, size)))
-        solver_blocks.append((size, _timed_block(lambda: _step(sim), size)))
+            plain_blocks.append((size, *_timed_block(plain.step, size)))
+        solver_blocks.append((size, *_timed_block(lambda: _step(sim), size)))
         if plain is not None and block % 2 == 0:
-            plain_blocks.append((size, _timed_block(plain.step, size)))
+            plain_blocks.append((size, *_timed_block(plain.step, size)))
     wall, fastest = _wall_and_fastest(solver_blocks)
+    cpu_per_step = sum(b[2] for b in solver_blocks) / steps
     if plain is not None and not plain.finite():
         raise RuntimeError("the yardstick's state is no longer finite")
 
@@ -213,26 +221,28 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
         phase_total_s=sum(per_step.values()) + output, phased_step_s=phased_wall / steps + output,
         host_peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         device_field_mb=field_bytes / 2 ** 20, device_bytes_per_particle=field_bytes / counts["fluid"],
-        cpus_kept_awake=awake.running(),
-        **(_yardstick_fields(counts["fluid"], steps, wall, fastest, plain_blocks, yardstick_compile_s)
+        cpus_kept_awake=awake.running(), cpu_s_per_step=cpu_per_step,
+        **(_yardstick_fields(counts["fluid"], steps, wall, fastest, cpu_per_step, plain_blocks, yardstick_compile_s)
            if plain is not None else {}))
 
 
-def _yardstick_fields(fluid, steps, wall, fastest, plain_blocks, compile_s) -> dict:
+def _yardstick_fields(fluid, steps, wall, fastest, cpu_per_step, plain_blocks, compile_s) -> dict:
     plain_wall, plain_fastest = _wall_and_fastest(plain_blocks)
+    plain_cpu_per_step = sum(b[2] for b in plain_blocks) / steps
     rate, fastest_rate = fluid * steps / plain_wall, fluid / plain_fastest
     return dict(yardstick_compile_s=compile_s, yardstick_particle_steps_per_s=rate,
                 yardstick_fastest_block_particle_steps_per_s=fastest_rate,
                 over_yardstick=(fluid * steps / wall) / rate,
-                fastest_block_over_yardstick=(fluid / fastest) / fastest_rate)
+                fastest_block_over_yardstick=(fluid / fastest) / fastest_rate,
+                yardstick_cpu_s_per_step=plain_cpu_per_step, cpu_over_yardstick=plain_cpu_per_step / cpu_per_step)
 
 
 def _wall_and_fastest(blocks) -> tuple[float, float]:
-    """Total seconds of (steps, seconds) blocks, and the step time of the fastest full block
-    (the mean step when no block is full)."""
-    wall = sum(seconds for _, seconds in blocks)
-    full = [seconds / size for size, seconds in blocks if size == BLOCK]
-    return wall, min(full) if full else wall / sum(size for size, _ in blocks)
+    """Total wall seconds of (steps, wall, CPU seconds) blocks, and the step time of the fastest
+    full block (the mean step when no block is full)."""
+    wall = sum(seconds for _, seconds, _ in blocks)
+    full = [seconds / size for size, seconds, _ in blocks if size == BLOCK]
+    return wall, min(full) if full else wall / sum(size for size, _, _ in blocks)
 
 
 def _blocks(steps: int):
@@ -241,16 +251,17 @@ def _blocks(steps: int):
     return [BLOCK] * full + ([rest] if rest else [])
 
 
-def _timed_block(step, size: int) -> float:
-    """Seconds for `size` calls of step(), from a synced device to a synced device."""
+def _timed_block(step, size: int) -> tuple[float, float]:
+    """Wall and CPU seconds (this process's threads) for `size` calls of step(), from a synced
+    device to a synced device."""
     import taichi as ti
 
     ti.sync()
-    start = clock.perf_counter()
+    start, cpu_start = clock.perf_counter(), clock.process_time()
     for _ in range(size):
         step()
     ti.sync()
-    return clock.perf_counter() - start
+    return clock.perf_counter() - start, clock.process_time() - cpu_start
 
 
 def _step(sim, timer=None):
