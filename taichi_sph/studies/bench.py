@@ -94,13 +94,17 @@ class BenchResult:
                 share = self.phase_s[name] / self.phase_total_s if self.phase_total_s else 0
                 out.append(f"    {name:<10} {1e3 * self.phase_s[name]:8.3f} ms  {100 * share:5.1f} %")
         if self.over_yardstick is not None:
+            steady = self.particle_steps_per_s / self.fastest_block_particle_steps_per_s
+            plain_steady = self.yardstick_particle_steps_per_s / self.yardstick_fastest_block_particle_steps_per_s
             out += [f"  yardstick (a plain WCSPH loop, alternating blocks with the above; compile "
                     f"{self.yardstick_compile_s:.2f} s): {self.yardstick_particle_steps_per_s:.3g} particle-steps/s, "
                     f"fastest block {self.yardstick_fastest_block_particle_steps_per_s:.3g}",
                     f"  over the yardstick: {self.over_yardstick:.2f}x mean, "
                     f"{self.fastest_block_over_yardstick:.2f}x fastest block, {self.cpu_over_yardstick:.2f}x "
                     f"in CPU time ({1e3 * self.cpu_s_per_step:.2f} against "
-                    f"{1e3 * self.yardstick_cpu_s_per_step:.2f} ms per step)"]
+                    f"{1e3 * self.yardstick_cpu_s_per_step:.2f} ms per step)",
+                    f"  mean over fastest block: {steady:.2f}, the yardstick's {plain_steady:.2f} "
+                    f"(what the machine's other jobs take from both)"]
         out.append(f"  memory: host peak {self.host_peak_rss_mb:.0f} MB; device fields {self.device_field_mb:.1f} MB "
                    f"({self.device_bytes_per_particle:.0f} B per fluid particle)")
         return out
