@@ -64,6 +64,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--schedule", choices=("striped", "full"),
                        help="the pair schedule: each pair once in stripes, or from both sides "
                             "(default: striped on a CPU, full on a GPU)")
+    bench.add_argument("--profile", action="store_true",
+                       help="Taichi's kernel profiler over the timed steps: each parallel loop's count, "
+                            "min, mean and max time (the profiler adds a little to every loop)")
     bench.add_argument("--json", action="store_true", help="machine-readable output")
     backend_args(bench)
 
@@ -211,9 +214,10 @@ def cmd_bench(args) -> int:
 
     if args.dx is not None and not args.dx > 0:
         raise UsageError(f"--dx {args.dx}: expected a positive spacing in metres")
-    awake.start_backend(args.arch, _fp(args.fp), args.keep_awake)
+    awake.start_backend(args.arch, _fp(args.fp), args.keep_awake, kernel_profiler=args.profile)
     result = run_bench(args.case, dx=args.dx, steps=args.steps, warmup=args.warmup, overrides=args.set,
-                       yardstick=args.yardstick, schedule=args.schedule)
+                       yardstick=args.yardstick, schedule=args.schedule,
+                       profile=args.profile)
     print(to_json(as_dict(result)) if args.json else "\n".join(result.lines()))
     return 0
 

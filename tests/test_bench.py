@@ -87,3 +87,16 @@ def test_bench_without_yardstick_leaves_its_fields_empty():
              "over_yardstick", "fastest_block_over_yardstick", "yardstick_cpu_s_per_step", "cpu_over_yardstick"}
     defaults = {f.name: f.default for f in BenchResult.__dataclass_fields__.values() if f.name in names}
     assert defaults == dict.fromkeys(names)
+
+
+def test_bench_profile_gives_the_kernel_profilers_table_of_the_step():
+    proc = subprocess.run([sys.executable, "-m", "taichi_sph", "bench", "--case", "plate2d", "--dx", "0.04",
+                           "--steps", "10", "--warmup", "5", "--profile", "--json"],
+                          capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout[proc.stdout.index("{"):])
+    table = result["kernel_profile"]
+    # the fused step's loops over the 10 timed steps (one of them filtered: its own kernel),
+    # not the split run's kernels
+    assert "Kernel Profiler" in table and "_step_" in table and "range_for" in table
+    assert " 9x " in table and " 1x " in table and "_pass_" not in table

@@ -194,10 +194,10 @@ def add_option(parser) -> None:
                              f"(default ${ENV}, else auto)")
 
 
-def start_backend(arch: str, fp: int, keep_awake: str = "off"):
+def start_backend(arch: str, fp: int, keep_awake: str = "off", kernel_profiler: bool = False):
     """backend.init(arch, fp), then the spinners that `keep_awake` asks for; returns the Backend."""
     from taichi_sph.platform import backend
     check_mode(keep_awake)  # before Taichi starts: the first error the user made
-    started = backend.init(arch, fp)
+    started = backend.init(arch, fp, kernel_profiler=kernel_profiler)
     start(keep_awake, not started.is_gpu)
     return started

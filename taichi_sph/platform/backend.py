@@ -32,8 +32,9 @@ class Backend:
 _current: Backend | None = None
 
 
-def init(arch: str = "cpu", fp: int = 32, *, debug: bool = False) -> Backend:
-    """Start Taichi on `arch` with `fp`-bit floats; return what was started.
+def init(arch: str = "cpu", fp: int = 32, *, debug: bool = False, kernel_profiler: bool = False) -> Backend:
+    """Start Taichi on `arch` with `fp`-bit floats (and Taichi's kernel profiler, for
+    `bench --profile`); return what was started.
 
     Calling it again with the same request is a no-op; a different request resets Taichi
     (all fields are lost), which is what tests parametrised over backends need.
@@ -55,7 +56,7 @@ def init(arch: str = "cpu", fp: int = 32, *, debug: bool = False) -> Backend:
     real = ti.f32 if fp == 32 else ti.f64
     try:
         ti.init(arch=requested, default_fp=real, default_ip=ti.i32, debug=debug,
-                offline_cache=True)
+                offline_cache=True, kernel_profiler=kernel_profiler)
     except Exception as exc:  # taichi raises RuntimeError with driver details
         raise BackendError(f"backend {arch!r} failed to start: {exc}") from exc
     started = ti.lang.impl.current_cfg().arch.name

@@ -75,6 +75,8 @@ class BenchResult:
     fastest_block_over_yardstick: float | None = None
     yardstick_cpu_s_per_step: float | None = None
     cpu_over_yardstick: float | None = None  # the yardstick's CPU seconds per step over the solver's
+    # with --profile: Taichi's kernel profiler table over the timed steps (and the yardstick's)
+    kernel_profile: str | None = None
 
     def lines(self) -> list[str]:
         awake = f"; {self.cpus_kept_awake} idle CPUs kept awake" if self.cpus_kept_awake else ""
@@ -105,6 +107,9 @@ class BenchResult:
                     f"{1e3 * self.yardstick_cpu_s_per_step:.2f} ms per step)",
                     f"  mean over fastest block: {steady:.2f}, the yardstick's {plain_steady:.2f} "
                     f"(what the machine's other jobs take from both)"]
+        if self.kernel_profile:
+            out += ["  kernel profiler, the timed steps (a task is one parallel or serial loop of a kernel):",
+                    self.kernel_profile]
         out.append(f"  memory: host peak {self.host_peak_rss_mb:.0f} MB; device fields {self.device_field_mb:.1f} MB "
                    f"({self.device_bytes_per_particle:.0f} B per fluid particle)")
         return out
@@ -122,7 +127,8 @@ def resolve_case(case: str) -> Path:
 
 
 def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: int = 20,
-              overrides: list[str] = (), yardstick: bool = False, schedule: str | None = None) -> BenchResult:
+              overrides: list[str] = (), yardstick: bool = False, schedule: str | None = None,
+              profile: bool = False) -> BenchResult:
     """Benchmark `case` on the current backend (call backend.init first); `schedule` the
     pair schedule (None: the backend's, striped on a CPU, full on a GPU)."""
     import taichi as ti
@@ -172,6 +178,8 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
         for _ in range(warmup):
             plain.step()
 
+    if profile:
+        ti.profiler.clear_kernel_profiler_info()
     builds_before = sim.list_builds
     solver_blocks, plain_blocks = [], []  # (steps, wall seconds, CPU seconds) of each timed block
     for block, size in enumerate(_blocks(steps)):
@@ -182,6 +190,7 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
             plain_blocks.append((size, *_timed_block(plain.step, size)))
     wall, fastest = _wall_and_fastest(solver_blocks)
     cpu_per_step = sum(b[2] for b in solver_blocks) / steps
+    kernel_profile = _profiler_table() if profile else None
     if plain is not None and not plain.finite():
         raise RuntimeError("the yardstick's state is no longer finite")
 
@@ -225,7 +234,7 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
         phase_total_s=sum(per_step.values()) + output, phased_step_s=phased_wall / steps + output,
         host_peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         device_field_mb=field_bytes / 2 ** 20, device_bytes_per_particle=field_bytes / counts["fluid"],
-        cpus_kept_awake=awake.running(), cpu_s_per_step=cpu_per_step,
+        cpus_kept_awake=awake.running(), cpu_s_per_step=cpu_per_step, kernel_profile=kernel_profile,
         **(_yardstick_fields(counts["fluid"], steps, wall, fastest, cpu_per_step, plain_blocks, yardstick_compile_s)
            if plain is not None else {}))
 
@@ -239,6 +248,19 @@ def _yardstick_fields(fluid, steps, wall, fastest, cpu_per_step, plain_blocks, c
                 over_yardstick=(fluid * steps / wall) / rate,
                 fastest_block_over_yardstick=(fluid / fastest) / fastest_rate,
                 yardstick_cpu_s_per_step=plain_cpu_per_step, cpu_over_yardstick=plain_cpu_per_step / cpu_per_step)
+
+
+def _profiler_table() -> str:
+    """Taichi's kernel profiler table (it prints it), as text."""
+    import contextlib
+    import io
+
+    import taichi as ti
+
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        ti.profiler.print_kernel_profiler_info("count")
+    return text.getvalue().rstrip()
 
 
 def _wall_and_fastest(blocks) -> tuple[float, float]:
