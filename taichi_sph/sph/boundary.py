@@ -212,6 +212,7 @@ class Boundaries:
     def make_ghosts(self, plate_bottom, margin):
         """Choose the ghost slots for the current fluid state: every kind a source may need
         while it and the plate move less than `margin` (positions follow in refresh_ghosts)."""
+        ti.loop_config(serialize=True)  # on the launching thread: no wake-up of the pool
         for _ in range(1):
             self.p.ghost_count[None] = 0
         lo, hi = self.plate_box(plate_bottom)

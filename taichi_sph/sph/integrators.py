@@ -132,6 +132,7 @@ class TimeStepper:
 
     @ti.func
     def choose_dt(self):
+        ti.loop_config(serialize=True)  # on the launching thread: no wake-up of the pool
         for _ in range(1):
             speed = ti.sqrt(self.max_speed2[None])
             accel = ti.sqrt(self.max_accel2[None])

@@ -44,6 +44,7 @@ def exclusive_scan(counts: ti.template(), starts: ti.template(), block_sums: ti.
             starts[k] = total
             total += counts[k]
         block_sums[b] = total
+    ti.loop_config(serialize=True)  # on the launching thread: no wake-up of the pool
     for _ in range(1):  # one thread: the block sums are few
         running = 0
         for b in range(n_blocks):
@@ -217,6 +218,7 @@ class NeighbourLists:
     @ti.func
     def build(self, positions: ti.template(), tags: ti.template(), listed_tag: ti.template(), n):
         """Lists for the slots [0, n) whose tag is `listed_tag`, from sorted-order positions."""
+        ti.loop_config(serialize=True)  # on the launching thread: no wake-up of the pool
         for _ in range(1):
             self.overflow[None] = 0
             self.reach[None] = 0

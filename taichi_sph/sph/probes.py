@@ -66,6 +66,7 @@ class ProbeSet:
 
     @ti.func
     def sample(self, row, plate_bottom):
+        ti.loop_config(serialize=True)  # a few dozen points: cheaper than waking the thread pool
         for j in range(self.n_points):
             value, _ = self.fluid.interpolate(self.location(j, plate_bottom), plate_bottom)
             self.buffer[row, j] = value

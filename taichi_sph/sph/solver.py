@@ -273,6 +273,7 @@ class Simulation:
     @ti.kernel
     def _measure_drift(self):
         """max_drift2 for the loaded state, as integrate computes it after a step."""
+        ti.loop_config(serialize=True)  # on the launching thread: no wake-up of the pool
         for _ in range(1):
             self.max_drift2[None] = 0.0
         for i in range(self.particles.n_fluid):
@@ -291,12 +292,14 @@ class Simulation:
         self.lists.build(p.position_s, p.tag_s, FLUID, p.n_total())
         for i in range(p.n_fluid):
             self.position_at_build[i] = p.position[i]
+        ti.loop_config(serialize=True)  # on the launching thread: no wake-up of the pool
         for _ in range(1):
             self.max_drift2[None] = 0.0
             self.health[3] = 0
 
     @ti.func
     def write_status(self, status: ti.template()):
+        ti.loop_config(serialize=True)  # on the launching thread: no wake-up of the pool
         for _ in range(1):
             for q in ti.static(range(4)):
                 status[q] = self.health[q]
@@ -308,6 +311,7 @@ class Simulation:
                  status: ti.template()):
         """Pass ALL_PASSES[code] of STEP_PASSES or SYMPLECTIC_PASSES (chosen at compile time)."""
         if ti.static(ALL_PASSES[code] == "ghosts"):  # also starts the step's maxima
+            ti.loop_config(serialize=True)  # on the launching thread: no wake-up of the pool
             for _ in range(1):
                 self.max_speed2[None] = 0.0
                 self.max_accel2[None] = 0.0
