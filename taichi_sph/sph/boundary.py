@@ -234,6 +234,7 @@ class Boundaries:
         `park`, put the ghosts not wanted now at PARKED (the list build lists them all at
         their mirror positions: they may be wanted before the next build)."""
         lo, hi = self.plate_box(plate_bottom)
+        ti.loop_config(serialize=True)  # a few thousand mirror images: cheaper than waking the thread pool
         for k in range(ti.min(self.p.ghost_count[None], self.p.ghost_capacity)):
             slot = self.p.n_fluid + k
             i = self.p.source[slot]
