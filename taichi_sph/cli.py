@@ -58,6 +58,15 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--steps", type=int, default=200, help="timed steps (default 200)")
     bench.add_argument("--warmup", type=int, default=20, help="untimed steps first (default 20)")
     bench.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene key")
+    bench.add_argument("--yardstick", action="store_true",
+                       help="also time a plain WCSPH loop on the same lattice, alternating with the solver, "
+                            "and give the ratio")
+    bench.add_argument("--schedule", choices=("striped", "full"),
+                       help="the pair schedule: each pair once in stripes, or from both sides "
+                            "(default: striped on a CPU, full on a GPU)")
+    bench.add_argument("--profile", action="store_true",
+                       help="Taichi's kernel profiler over the timed steps: each parallel loop's count, "
+                            "min, mean and max time (the profiler adds a little to every loop)")
     bench.add_argument("--json", action="store_true", help="machine-readable output")
     backend_args(bench)
 
@@ -206,8 +215,11 @@ def cmd_bench(args) -> int:
 
     if args.dx is not None and not args.dx > 0:
         raise UsageError(f"--dx {args.dx}: expected a positive spacing in metres")
-    awake.start_backend(backend.check_arch(args.arch), backend.parse_fp(args.fp), args.keep_awake)
-    result = run_bench(args.case, dx=args.dx, steps=args.steps, warmup=args.warmup, overrides=args.set)
+    awake.start_backend(backend.check_arch(args.arch), backend.parse_fp(args.fp), args.keep_awake,
+                        kernel_profiler=args.profile)
+    result = run_bench(args.case, dx=args.dx, steps=args.steps, warmup=args.warmup, overrides=args.set,
+                       yardstick=args.yardstick, schedule=args.schedule,
+                       profile=args.profile)
     print(to_json(as_dict(result)) if args.json else "\n".join(result.lines()))
     return 0
 

@@ -8,6 +8,11 @@ device sync around it, which gives the time split. Reported: particles (fluid, g
 mean neighbours, steps/s, particle-steps/s (fluid particles x steps / wall time), the
 phase split, and memory (host peak RSS; device memory as the bytes of the fields allocated,
 which is what the backend holds for the particles and the grid).
+
+With `yardstick`, a plain WCSPH loop on the same lattice (yardstick.py) runs in the same
+process, its blocks of BLOCK steps alternating with the solver's (the solver first in even
+blocks, the yardstick first in odd ones), and the result holds both figures and their
+ratio: a speed that compares across machines, since both loops meet the same CPU and load.
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ class BenchResult:
     arch_started: str
     fp: int
     dx: float
+    schedule: str  # the pair schedule (sph/fluid.py): the backend's default, or --schedule
     fluid: int
     ghosts: int
     mean_neighbours: float
@@ -57,10 +63,25 @@ class BenchResult:
     device_field_mb: float = 0.0
     device_bytes_per_particle: float = 0.0
     cpus_kept_awake: int = 0  # spinners that ran during the timing (awake.py)
+    # CPU seconds of this process (all its threads) per timed step: the work, which other
+    # jobs on the machine disturb less than the wall time
+    cpu_s_per_step: float = 0.0
+    # with --yardstick: the plain loop's figures, timed in blocks alternating with the solver's,
+    # and the solver's over the plain loop's (mean and fastest block)
+    yardstick_compile_s: float | None = None
+    yardstick_particle_steps_per_s: float | None = None
+    yardstick_fastest_block_particle_steps_per_s: float | None = None
+    over_yardstick: float | None = None
+    fastest_block_over_yardstick: float | None = None
+    yardstick_cpu_s_per_step: float | None = None
+    cpu_over_yardstick: float | None = None  # the yardstick's CPU seconds per step over the solver's
+    # with --profile: Taichi's kernel profiler table over the timed steps (and the yardstick's)
+    kernel_profile: str | None = None
 
     def lines(self) -> list[str]:
         awake = f"; {self.cpus_kept_awake} idle CPUs kept awake" if self.cpus_kept_awake else ""
-        out = [f"case {self.case} on {self.arch} ({self.arch_started}), f{self.fp}, dx = {self.dx:g} m{awake}",
+        out = [f"case {self.case} on {self.arch} ({self.arch_started}), f{self.fp}, dx = {self.dx:g} m, "
+               f"{self.schedule} pair schedule{awake}",
                f"  particles: {self.fluid} fluid, {self.ghosts} ghosts; {self.mean_neighbours:.1f} neighbours each",
                f"  neighbour lists: skin {self.skin_over_dx:g} dx, rebuilt every {self.steps_per_list_build:.1f} steps",
                f"  compile {self.compile_s:.2f} s, {self.warmup_steps} warm-up steps; "
@@ -74,6 +95,21 @@ class BenchResult:
             if name in self.phase_s:
                 share = self.phase_s[name] / self.phase_total_s if self.phase_total_s else 0
                 out.append(f"    {name:<10} {1e3 * self.phase_s[name]:8.3f} ms  {100 * share:5.1f} %")
+        if self.over_yardstick is not None:
+            steady = self.particle_steps_per_s / self.fastest_block_particle_steps_per_s
+            plain_steady = self.yardstick_particle_steps_per_s / self.yardstick_fastest_block_particle_steps_per_s
+            out += [f"  yardstick (a plain WCSPH loop, alternating blocks with the above; compile "
+                    f"{self.yardstick_compile_s:.2f} s): {self.yardstick_particle_steps_per_s:.3g} particle-steps/s, "
+                    f"fastest block {self.yardstick_fastest_block_particle_steps_per_s:.3g}",
+                    f"  over the yardstick: {self.over_yardstick:.2f}x mean, "
+                    f"{self.fastest_block_over_yardstick:.2f}x fastest block, {self.cpu_over_yardstick:.2f}x "
+                    f"in CPU time ({1e3 * self.cpu_s_per_step:.2f} against "
+                    f"{1e3 * self.yardstick_cpu_s_per_step:.2f} ms per step)",
+                    f"  mean over fastest block: {steady:.2f}, the yardstick's {plain_steady:.2f} "
+                    f"(what the machine's other jobs take from both)"]
+        if self.kernel_profile:
+            out += ["  kernel profiler, the timed steps (a task is one parallel or serial loop of a kernel):",
+                    self.kernel_profile]
         out.append(f"  memory: host peak {self.host_peak_rss_mb:.0f} MB; device fields {self.device_field_mb:.1f} MB "
                    f"({self.device_bytes_per_particle:.0f} B per fluid particle)")
         return out
@@ -91,8 +127,10 @@ def resolve_case(case: str) -> Path:
 
 
 def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: int = 20,
-              overrides: list[str] = ()) -> BenchResult:
-    """Benchmark `case` on the current backend (call backend.init first)."""
+              overrides: list[str] = (), yardstick: bool = False, schedule: str | None = None,
+              profile: bool = False) -> BenchResult:
+    """Benchmark `case` on the current backend (call backend.init first); `schedule` the
+    pair schedule (None: the backend's, striped on a CPU, full on a GPU)."""
     import taichi as ti
 
     from taichi_sph.config import scene as scene_mod
@@ -107,7 +145,7 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
     be = backend.current()
 
     start = clock.perf_counter()
-    sim = Simulation(s)
+    sim = Simulation(s, schedule=schedule)
     sim.step()  # compiles the fused step
     ti.sync()
     compile_s = clock.perf_counter() - start
@@ -128,22 +166,33 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
             break
     ti.sync()
 
+    plain = None
+    if yardstick:
+        from taichi_sph.studies import yardstick as yardstick_mod
+
+        start = clock.perf_counter()
+        plain = yardstick_mod.for_scene(s)
+        plain.step()  # compiles
+        ti.sync()
+        yardstick_compile_s = clock.perf_counter() - start
+        for _ in range(warmup):
+            plain.step()
+
+    if profile:
+        ti.profiler.clear_kernel_profiler_info()
     builds_before = sim.list_builds
-    start = clock.perf_counter()
-    fastest = np.inf
-    block_start, in_block = start, 0
-    for _ in range(steps):
-        _step(sim)
-        in_block += 1
-        if in_block == BLOCK:
-            ti.sync()
-            now = clock.perf_counter()
-            fastest = min(fastest, (now - block_start) / BLOCK)
-            block_start, in_block = now, 0
-    ti.sync()
-    wall = clock.perf_counter() - start
-    if not np.isfinite(fastest):  # fewer steps than a block
-        fastest = wall / steps
+    solver_blocks, plain_blocks = [], []  # (steps, wall seconds, CPU seconds) of each timed block
+    for block, size in enumerate(_blocks(steps)):
+        if plain is not None and block % 2 == 1:
+            plain_blocks.append((size, *_timed_block(plain.step, size)))
+        solver_blocks.append((size, *_timed_block(lambda: _step(sim), size)))
+        if plain is not None and block % 2 == 0:
+            plain_blocks.append((size, *_timed_block(plain.step, size)))
+    wall, fastest = _wall_and_fastest(solver_blocks)
+    cpu_per_step = sum(b[2] for b in solver_blocks) / steps
+    kernel_profile = _profiler_table() if profile else None
+    if plain is not None and not plain.finite():
+        raise RuntimeError("the yardstick's state is no longer finite")
 
     phase = defaultdict(float)
 
@@ -174,7 +223,8 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
     field_bytes = sim.memory_bytes()
     return BenchResult(
         case=s.info.name if Path(case).suffix != ".toml" else str(case), arch=be.arch, arch_started=be.started,
-        fp=be.fp, dx=s.resolution.dx, fluid=counts["fluid"], ghosts=counts["ghosts"],
+        fp=be.fp, dx=s.resolution.dx, schedule="striped" if sim.fluid.striped else "full",
+        fluid=counts["fluid"], ghosts=counts["ghosts"],
         skin_over_dx=s.resolution.skin_over_dx,
         steps_per_list_build=2 * steps / max(builds_in_timed_steps, 1),
         mean_neighbours=neighbours, steps=steps, compile_s=compile_s, warmup_steps=warm_steps, wall_s=wall,
@@ -184,7 +234,60 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
         phase_total_s=sum(per_step.values()) + output, phased_step_s=phased_wall / steps + output,
         host_peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         device_field_mb=field_bytes / 2 ** 20, device_bytes_per_particle=field_bytes / counts["fluid"],
-        cpus_kept_awake=awake.running())
+        cpus_kept_awake=awake.running(), cpu_s_per_step=cpu_per_step, kernel_profile=kernel_profile,
+        **(_yardstick_fields(counts["fluid"], steps, wall, fastest, cpu_per_step, plain_blocks, yardstick_compile_s)
+           if plain is not None else {}))
+
+
+def _yardstick_fields(fluid, steps, wall, fastest, cpu_per_step, plain_blocks, compile_s) -> dict:
+    plain_wall, plain_fastest = _wall_and_fastest(plain_blocks)
+    plain_cpu_per_step = sum(b[2] for b in plain_blocks) / steps
+    rate, fastest_rate = fluid * steps / plain_wall, fluid / plain_fastest
+    return dict(yardstick_compile_s=compile_s, yardstick_particle_steps_per_s=rate,
+                yardstick_fastest_block_particle_steps_per_s=fastest_rate,
+                over_yardstick=(fluid * steps / wall) / rate,
+                fastest_block_over_yardstick=(fluid / fastest) / fastest_rate,
+                yardstick_cpu_s_per_step=plain_cpu_per_step, cpu_over_yardstick=plain_cpu_per_step / cpu_per_step)
+
+
+def _profiler_table() -> str:
+    """Taichi's kernel profiler table (it prints it), as text."""
+    import contextlib
+    import io
+
+    import taichi as ti
+
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        ti.profiler.print_kernel_profiler_info("count")
+    return text.getvalue().rstrip()
+
+
+def _wall_and_fastest(blocks) -> tuple[float, float]:
+    """Total wall seconds of (steps, wall, CPU seconds) blocks, and the step time of the fastest
+    full block (the mean step when no block is full)."""
+    wall = sum(seconds for _, seconds, _ in blocks)
+    full = [seconds / size for size, seconds, _ in blocks if size == BLOCK]
+    return wall, min(full) if full else wall / sum(size for size, _, _ in blocks)
+
+
+def _blocks(steps: int):
+    """Sizes of the timed blocks: BLOCK steps each, the remainder last."""
+    full, rest = divmod(steps, BLOCK)
+    return [BLOCK] * full + ([rest] if rest else [])
+
+
+def _timed_block(step, size: int) -> tuple[float, float]:
+    """Wall and CPU seconds (this process's threads) for `size` calls of step(), from a synced
+    device to a synced device."""
+    import taichi as ti
+
+    ti.sync()
+    start, cpu_start = clock.perf_counter(), clock.process_time()
+    for _ in range(size):
+        step()
+    ti.sync()
+    return clock.perf_counter() - start, clock.process_time() - cpu_start
 
 
 def _step(sim, timer=None):
