@@ -81,7 +81,7 @@ def _fp(text: str) -> int:
 def cmd_run(args) -> int:
     from taichi_sph.config import scene as scene_mod
     from taichi_sph.io.hdf5 import check_writable, read_run
-    from taichi_sph.io.runner import Interrupted, run
+    from taichi_sph.io.runner import Interrupted, execute
     from taichi_sph.platform import backend
     from taichi_sph.sph.solver import BlowUp
 
@@ -108,14 +108,10 @@ def cmd_run(args) -> int:
         scene = scene_mod.load(args.scene, overrides)
         out = Path(args.out) if args.out else Path("renders") / f"{scene.info.name}.h5"
         check_writable(out, args.force)
-    awake.start_backend(arch, fp, args.keep_awake)
-    from taichi_sph.sph.solver import Simulation
-
-    sim = Simulation(scene)
-    hook = render_commands.hook_from_args(args, sim)
     try:
-        summary = run(scene, out, force=args.force, resume=bool(args.resume), progress=not args.quiet,
-                      overrides=overrides, sim=sim, on_step=hook)
+        summary = execute(scene, out, arch=arch, fp=fp, keep_awake=args.keep_awake, force=args.force,
+                          resume=bool(args.resume), progress=not args.quiet, overrides=overrides,
+                          make_hook=lambda sim: render_commands.hook_from_args(args, sim))
     except BlowUp as exc:
         print(f"taichi-sph: {exc}", file=sys.stderr)
         print(f"taichi-sph: {out} holds everything up to step {exc.step} and records the reason", file=sys.stderr)
@@ -123,41 +119,23 @@ def cmd_run(args) -> int:
     except Interrupted as exc:
         print(f"taichi-sph: interrupted ({exc})", file=sys.stderr)
         return EXIT_INTERRUPTED
-    finally:
-        if hook is not None:
-            hook.close()  # finishes the movie, also after a blow-up or an interruption
     print("\n".join(summary.lines()))
     return 0
 
 
 def cmd_report(args) -> int:
-    from taichi_sph.analysis import dambreak
-    from taichi_sph.analysis.report import (
-        acoustic_line,
-        acoustic_report,
-        dambreak_lines,
-        dambreak_report,
-        probe_report,
-        write_dambreak_figures,
-    )
+    from taichi_sph.analysis.report import acoustic_line, dambreak_lines, run_report
     from taichi_sph.io.hdf5 import read_run, to_json
 
     run_file = read_run(args.file)
-    rows = probe_report(run_file, threshold_fraction=args.threshold)
-    acoustic = acoustic_report(run_file)
-    # a dam break (no plate, dry floor): the front and the wall probes, and their two figures
-    # beside the run file (the report command has no option for where figures go)
     window = args.window / MS_PER_S
     if not (math.isfinite(window) and window >= 0):
         raise UsageError(f"--window {args.window}: expected a duration in milliseconds, 0 or more")
-    dam_break = dambreak_report(run_file, threshold_fraction=args.threshold, window=window)
-    figures, figure_error = [], ""
-    if dam_break is not None:
-        try:
-            figures = write_dambreak_figures(dam_break, run_file)
-        except OSError as exc:
-            figure_error = f"the dam-break figures could not be written beside {args.file} ({exc.strerror or exc})"
-    plate_map = run_file.plate_map()
+    # a dam break (no plate, dry floor): the front and the wall probes, and their two figures
+    # beside the run file (the report command has no option for where figures go)
+    report = run_report(run_file, threshold_fraction=args.threshold, window=window)
+    rows, acoustic, dam_break, plate_map = report.probes, report.acoustic, report.dam_break, report.plate_map
+    figures, figure_error = report.figures, report.figure_error
     if args.plate_map and (plate_map is None or len(plate_map.time) == 0):
         raise UsageError(f"--plate-map: {args.file} holds no plate map; run the scene with "
                          "--set output.plate_map=[25,25] (3D) or [25] (2D)")
@@ -165,16 +143,7 @@ def cmd_report(args) -> int:
         from taichi_sph.analysis.plate_map import plot_plate_map
         plot_plate_map(plate_map, args.plate_map, title=f"{args.file}: bottom-face pressure")
     if args.json:
-        extra = {} if acoustic is None else dict(acoustic=acoustic)
-        if dam_break is not None:
-            extra["dam_break"] = dict(dambreak.as_dict(dam_break), figures=[str(f) for f in figures])
-            if figure_error:
-                extra["dam_break"]["figure_error"] = figure_error
-        if plate_map is not None and len(plate_map.time):
-            k = plate_map.at_peak()
-            extra.update(plate_map=dict(maps=len(plate_map.time), peak_time=float(plate_map.time[k]),
-                                        peak_pa=float(plate_map.pressure[k].max())))
-        print(to_json(dict(file=str(args.file), status=run_file.attrs.get("status"), probes=rows, **extra)))
+        print(to_json(dict(report.as_dict(), file=str(args.file))))
         return 0
     print(f"{args.file}: {run_file.attrs.get('status')}, {len(run_file.time)} probe samples")
     print(f"{'probe':>10} {'peak (bar)':>11} {'t_peak (s)':>11} {'seed impulse (Pa s)':>20} "

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -246,3 +247,50 @@ def write_dambreak_figures(d: dambreak.DamBreak, run_file, out_dir: str | Path |
                plot_dambreak_wall(d, run_file.time, run_file.probes, out_dir / f"{path.stem}_wall.png",
                                   title=f"{path.name}: pressure on the far wall")]
     return [p for p in written if p is not None]
+
+
+# --------------------------------------------------------------------------- the whole report
+
+
+@dataclass
+class RunReport:
+    """Everything `taichi-sph report` says about one run file (run_report); as_dict is its JSON."""
+
+    run_file: object
+    probes: list[dict]
+    acoustic: dict | None
+    dam_break: dambreak.DamBreak | None
+    plate_map: object | None
+    figures: list[Path] = field(default_factory=list)
+    figure_error: str = ""
+
+    def as_dict(self) -> dict:
+        """The dict `taichi-sph report --json` prints."""
+        out = dict(file=str(self.run_file.path), status=self.run_file.attrs.get("status"), probes=self.probes)
+        if self.acoustic is not None:
+            out["acoustic"] = self.acoustic
+        if self.dam_break is not None:
+            out["dam_break"] = dict(dambreak.as_dict(self.dam_break), figures=[str(f) for f in self.figures])
+            if self.figure_error:
+                out["dam_break"]["figure_error"] = self.figure_error
+        if self.plate_map is not None and len(self.plate_map.time):
+            k = self.plate_map.at_peak()
+            out["plate_map"] = dict(maps=len(self.plate_map.time), peak_time=float(self.plate_map.time[k]),
+                                    peak_pa=float(self.plate_map.pressure[k].max()))
+        return out
+
+
+def run_report(run_file, threshold_fraction: float = 0.1, window: float = 0.0, figures: bool = True) -> RunReport:
+    """The probe rows, the acoustic check, the dam break's analysis (with its two figures beside
+    the run file when `figures`; a figure that cannot be written is noted, not raised) and the
+    plate map of a run file. `window` (s): the dam break's windowed wall peaks (0: none)."""
+    dam_break = dambreak_report(run_file, threshold_fraction=threshold_fraction, window=window)
+    report = RunReport(run_file=run_file, probes=probe_report(run_file, threshold_fraction=threshold_fraction),
+                       acoustic=acoustic_report(run_file), dam_break=dam_break, plate_map=run_file.plate_map())
+    if dam_break is not None and figures:
+        try:
+            report.figures = write_dambreak_figures(dam_break, run_file)
+        except OSError as exc:
+            report.figure_error = (f"the dam-break figures could not be written beside {run_file.path} "
+                                   f"({exc.strerror or exc})")
+    return report

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import signal
 import sys
+import threading
 import time as clock
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -159,7 +160,10 @@ def run(scene, out: str | Path, *, force: bool = False, resume: bool = False, pr
     if not resume:
         recorder.write_frame()
     stop = _StopFlag()
-    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    # Python takes signal handlers only in the main thread; elsewhere (a thread of a caller's
+    # own) the run stops on KeyboardInterrupt alone
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
     bar = Progress(scene.time.end, progress, name=scene.info.name)
     peaks: dict[str, tuple[float, float]] = {}
     steps_at_start = sim.step_count
@@ -226,6 +230,26 @@ def run(scene, out: str | Path, *, force: bool = False, resume: bool = False, pr
     recorder.close(status, steps=sim.step_count, wall_time=wall, particle_steps_per_s=summary.particle_steps_per_s,
                    retired=counts["retired"])
     return summary
+
+
+def execute(scene, out: str | Path, *, arch: str = "cpu", fp: int = 32, keep_awake: str = "off",
+            force: bool = False, resume: bool = False, progress: bool = True, overrides: list[str] = (),
+            make_hook: Callable[[Simulation], object] | None = None) -> Summary:
+    """The one way a scene is run, for `taichi-sph run` and `taichi_sph.run` alike: start the
+    backend (platform.awake.start_backend: Taichi on `arch` with `fp`-bit floats, and the
+    spinners `keep_awake` asks for), build the Simulation, and run it to `out` (run above).
+
+    make_hook(sim), if given, returns the per-step callback (the movie writer) or None; the
+    callback's close() is called after the run however it ends. Raises what run raises."""
+    awake.start_backend(arch, fp, keep_awake)
+    sim = Simulation(scene)
+    hook = make_hook(sim) if make_hook is not None else None
+    try:
+        return run(scene, out, force=force, resume=resume, progress=progress, overrides=overrides, sim=sim,
+                   on_step=hook)
+    finally:
+        if hook is not None:
+            hook.close()  # finishes the movie, also after a blow-up or an interruption
 
 
 def load_checkpoint(sim: Simulation, path: Path) -> None:
