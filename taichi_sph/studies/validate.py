@@ -1,0 +1,710 @@
+"""`taichi-sph validate`: the analytic and experimental checks the docs claim, re-measured.
+
+Each check is one row: what is measured, its goal, the value, met or missed, and the wall time
+of the runs it reads. The checks are a registry, CHECKS; each entry says which runs it reads
+(`cases`), how a value comes out of them (`measure`, built from the existing analysis:
+analysis.series and analysis.report, studies.study, studies.matrix_results, studies.hard_cases),
+and its goal. Adding a row is one call:
+
+    from taichi_sph.studies.validate import AtMost, SceneRun, register, Check
+
+    register(Check(
+        name="piston plateau / theory (accurate)",        # the row's label; unique within its level
+        level="quick",                                    # "quick" (coarse, CI) or "full" (the docs' resolution)
+        cases=(SceneRun("piston2d", ("numerics.preset=accurate", "resolution.dx=0.04")),),
+        measure=lambda run: plateau(run) / theory(run),   # one argument per case: a RunResult (SceneRun)
+        goal=Within(1.0, 0.02),                           # or AtMost, AtLeast, Between; None: recorded only
+        claim="docs/accuracy.md, goals for the accurate preset",
+    ))
+
+Runs are shared: two checks naming the same scene and overrides read one run. A SceneRun
+goes through the engine of `taichi-sph run` (io.runner.execute) to an HDF5 file; a
+HardCaseRun runs a case of studies.hard_cases and gives its Outcome. A measure that raises
+ValueError, or a run that blows up, makes its row missed with the reason.
+
+`--level quick` runs the coarse rows (a few minutes; CI runs it, tests/test_validate.py);
+`--level full` the rows at the docs' resolutions, from which the docs' tables come
+(`taichi-sph validate --level full --out docs/validation`). Exit status 0 when every goal is
+met, 1 when one is missed, 2 for a usage error.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fnmatch
+import hashlib
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time as clock
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from taichi_sph import __version__
+from taichi_sph.analysis import dambreak, series
+from taichi_sph.analysis import report as run_report
+from taichi_sph.config import scene as scene_mod
+from taichi_sph.errors import UsageError
+from taichi_sph.io.hdf5 import RunFile, read_run
+from taichi_sph.platform import awake, backend
+from taichi_sph.studies import cases, hard_cases, matrix_results, study, sweep
+from taichi_sph.studies.reference import load_reference, same_aeration
+from taichi_sph.studies.tables import markdown_table
+from taichi_sph.units import PERCENT
+
+LEVELS = ("quick", "full")
+
+# --------------------------------------------------------------------------- goals
+
+
+@dataclass(frozen=True)
+class Within:
+    """|value - target| <= tolerance * |target|."""
+
+    target: float
+    tolerance: float
+
+    def met(self, value: float) -> bool:
+        return abs(value - self.target) <= self.tolerance * abs(self.target) * (1 + 1e-12)  # 1.05 is within 5 %
+
+    def __str__(self) -> str:
+        return f"within {self.tolerance * PERCENT:g} % of {self.target:.4g}"
+
+
+@dataclass(frozen=True)
+class AtMost:
+    limit: float
+
+    def met(self, value: float) -> bool:
+        return value <= self.limit
+
+    def __str__(self) -> str:
+        return f"at most {self.limit:.4g}"
+
+
+@dataclass(frozen=True)
+class AtLeast:
+    limit: float
+
+    def met(self, value: float) -> bool:
+        return value >= self.limit
+
+    def __str__(self) -> str:
+        return f"at least {self.limit:.4g}"
+
+
+@dataclass(frozen=True)
+class Between:
+    low: float
+    high: float
+
+    def met(self, value: float) -> bool:
+        return self.low <= value <= self.high
+
+    def __str__(self) -> str:
+        return f"between {self.low:.4g} and {self.high:.4g}"
+
+
+Goal = Within | AtMost | AtLeast | Between
+
+
+# --------------------------------------------------------------------------- runs
+
+
+@dataclass(frozen=True)
+class SceneRun(cases.Case):
+    """A shipped scene (or .toml path) with `settings` (KEY=VALUE, as `--set`), run to a file."""
+
+    scene: str
+    settings: tuple[str, ...] = ()
+
+    def overrides(self) -> list[str]:
+        return list(self.settings)
+
+    @property
+    def name(self) -> str:
+        """scene_<hash of the settings>: the run file's stem (the runs table lists the settings)."""
+        digest = hashlib.sha1("\n".join(self.settings).encode()).hexdigest()[:8]
+        return f"{Path(self.scene).stem}_{digest}"
+
+
+@dataclass(frozen=True)
+class HardCaseRun:
+    """A case of studies.hard_cases (its name) at spacing dx (None: its scene's)."""
+
+    case: str
+    dx: float | None = None
+
+    @property
+    def stem(self) -> str:
+        return f"hard_{self.case}" + (f"_dx{self.dx:g}" if self.dx is not None else "")
+
+
+@dataclass
+class RunResult:
+    """A SceneRun once run: its validated Scene, the run file read back, its wall time (s,
+    compilation included) and its status."""
+
+    scene: scene_mod.Scene
+    file: RunFile
+    wall_s: float
+
+    @property
+    def status(self) -> str:
+        return str(self.file.attrs.get("status"))
+
+    def probe(self, name: str) -> np.ndarray:
+        return self.file.probes[name]
+
+
+Case = SceneRun | HardCaseRun
+
+
+@dataclass(frozen=True)
+class Check:
+    """One row of the validation (see the module's docstring)."""
+
+    name: str
+    level: str
+    cases: tuple[Case, ...]
+    measure: Callable[..., float]
+    goal: Goal | None
+    claim: str
+    unit: str = ""  # the value's unit in the table ("" for a ratio)
+
+
+CHECKS: list[Check] = []  # the registry: the built-in checks (_builtin) first, then any registered later
+
+
+def registry() -> list[Check]:
+    """Every registered check; the built-in ones are registered on first use (they read the
+    reference tables, which importing the command line should not)."""
+    if not _built:
+        _built.append(True)
+        _builtin()
+    return CHECKS
+
+
+_built: list[bool] = []
+
+
+def register(check: Check) -> Check:
+    """Add a check to the registry; its (name, level) must be new."""
+    registry()
+    if check.level not in LEVELS:
+        raise ValueError(f"check {check.name!r}: level {check.level!r}, expected one of {', '.join(LEVELS)}")
+    if any((c.name, c.level) == (check.name, check.level) for c in CHECKS):
+        raise ValueError(f"check {check.name!r} ({check.level}) is registered already")
+    CHECKS.append(check)
+    return check
+
+
+# --------------------------------------------------------------------------- measures
+# Small adapters from a run to the existing analysis; each raises ValueError when it cannot say.
+
+
+def theory(run: RunResult) -> float:
+    """rho0 c0 V (1 + 2V/c0) for the run's scene (series.acoustic_theory)."""
+    s = run.scene
+    return series.acoustic_theory(s.fluid.rho0, s.c0, s.plate.velocity)
+
+
+def study_measure(case: str, name: str) -> Callable[[RunResult], float]:
+    """The study's measure `name` (study.MEASURES[case]) over theory."""
+    def measure(run: RunResult) -> float:
+        values, problems = study.measure(case, run.file.time, run.file.probes, run.scene)
+        if name in problems:
+            raise ValueError(problems[name])
+        return values[name] / theory(run)
+    return measure
+
+
+def front_speed_over_c0(run: RunResult) -> float:
+    """The piston's front speed between its fixed probes z075 and z040 (arrival: half the theory
+    pressure, series.contact_time), over c0; as tests/test_physics.py measures it."""
+    s, t = run.scene, run.file.time
+    height = {p.name: float(p.position[-1]) for p in s.probes}
+    arrival = {n: series.contact_time(t, run.probe(n), 0.5 * theory(run)) for n in study.PISTON_FRONT_PROBES}
+    upper, lower = study.PISTON_FRONT_PROBES
+    return (height[upper] - height[lower]) / (arrival[lower] - arrival[upper]) / s.c0
+
+
+def acoustic(field_name: str) -> Callable[[RunResult], float]:
+    """A field of `taichi-sph report`'s acoustic check (analysis.report.acoustic_report)."""
+    def measure(run: RunResult) -> float:
+        a = run_report.acoustic_report(run.file)
+        if a is None or "error" in a:
+            raise ValueError(a["error"] if a else "no acoustic check for this run")
+        return float(a[field_name])
+    return measure
+
+
+def impulse_spread(*runs: RunResult) -> float:
+    """max / min - 1 of the P2 impulse (the plain integral of the main peak, report's
+    impulse_integral_pa_s) over the runs."""
+    values = []
+    for run in runs:
+        row = next(r for r in run_report.probe_report(run.file) if r["probe"] == study.PLATE_PROBE)
+        if not math.isfinite(row["impulse_integral_pa_s"]):
+            raise ValueError(f"no P2 pulse at c0 = {run.scene.c0:g} m/s")
+        values.append(row["impulse_integral_pa_s"])
+    return max(values) / min(values) - 1
+
+
+def _dam_break(run: RunResult) -> dambreak.DamBreak:
+    d = run_report.dambreak_report(run.file)
+    if d is None:
+        raise ValueError("the run is no dam break")
+    return d
+
+
+def front_worst(aligned: bool) -> Callable[[RunResult], float]:
+    """|Z - Z_MM| / Z_MM at the worst of Martin & Moyce's points within T = 1 ... 3, on their
+    clock (aligned) or the run's (analysis.dambreak.compare_front)."""
+    def measure(run: RunResult) -> float:
+        d = _dam_break(run)
+        worst = (d.aligned if aligned else d.comparison).worst
+        if worst is None:
+            raise ValueError("no Martin & Moyce point inside the window before the front reached the wall")
+        return abs(worst.error)
+    return measure
+
+
+def wall_peak_mbar(probe: str) -> Callable[[RunResult], float]:
+    def measure(run: RunResult) -> float:
+        p = next((w for w in _dam_break(run).probes if w.name == probe), None)
+        if p is None or not math.isfinite(p.peak):
+            raise ValueError(f"no peak at the wall probe {probe}")
+        return p.peak / dambreak.PA_PER_MBAR
+    return measure
+
+
+def lobovsky_band_mbar(sensor: int) -> Between:
+    """The published band of a Lobovsky sensor's peak (reference table), as a goal in mbar."""
+    s = next(s for s in dambreak.load_lobovsky() if s.sensor == sensor)
+    low, high = s.band()
+    return Between(low / dambreak.PA_PER_MBAR, high / dambreak.PA_PER_MBAR)
+
+
+def hard_case_metric(name: str) -> Callable[[hard_cases.Outcome], float]:
+    def measure(outcome: hard_cases.Outcome) -> float:
+        if outcome.status != "complete":
+            raise ValueError(outcome.status)
+        return float(outcome.metrics[name])
+    return measure
+
+
+def matrix_case_report(run: RunResult) -> matrix_results.CaseReport:
+    return matrix_results.case_report(run.file, load_reference())
+
+
+def p2_over_experiment(run: RunResult) -> float:
+    peak = matrix_case_report(run).peak(matrix_results.ACOUSTIC_PROBE)
+    if peak is None or peak.ratio_experiment is None:
+        raise ValueError("no P2 peak or no experiment for this case")
+    return peak.ratio_experiment
+
+
+def p2_peak_bar(run: RunResult) -> float:
+    peak = matrix_case_report(run).peak(matrix_results.ACOUSTIC_PROBE)
+    if peak is None or peak.sim_bar is None:
+        raise ValueError("no P2 peak")
+    return peak.sim_bar
+
+
+def matrix_goals_met(*runs: RunResult) -> float:
+    """How many of matrix-report's accuracy goals (matrix_results.goal_checks) the runs meet."""
+    return float(sum(bool(g.met) for run in runs for g in matrix_results.goal_checks(matrix_case_report(run))))
+
+
+def matrix_goal_count(velocities=sweep.SEED_VELOCITIES, aerations=sweep.SEED_AERATIONS) -> int:
+    """The number of matrix-report goals over the matrix: two per case, three more per pure-water case."""
+    pure = sum(same_aeration(a, 0.0) for a in aerations)
+    return len(velocities) * (2 * len(aerations) + (1 + len(matrix_results.EDGE_PROBES)) * pure)
+
+
+# --------------------------------------------------------------------------- the registry
+
+PRESETS = ("seed", "accurate")
+NO_FRAMES = "output.frame_every=0"  # first and last frame only: the probe series are what is read
+STILL_TANK = "still-tank-2s"
+
+
+def _register_piston(level: str, dx: float, plateau_tolerance: dict[str, float]) -> None:
+    """The study's piston (scene V and c0, study.CaseSpec): plateau = the plate probe's mean over
+    the last three quarters of the run, the fronts' peaks at the fixed probes."""
+    for preset in PRESETS:
+        run = SceneRun("piston2d", (*study.CaseSpec("piston", dx, None, None, None, preset).overrides(), NO_FRAMES))
+        register(Check(f"piston plateau / theory ({preset})", level, (run,), study_measure("piston", "plateau"),
+                       Within(1.0, plateau_tolerance[preset]),
+                       "README, Scenes (p = rho0 c0 V (1 + 2V/c0)); tests/test_physics.py (5 %); "
+                       "docs/accuracy.md, error against wall time (accurate, dx = 0.01: -0.93 %)"))
+        register(Check(f"piston front speed / c0 ({preset})", level, (run,), front_speed_over_c0, Within(1.0, 0.05),
+                       "README, Scenes (front speed c0); tests/test_physics.py (5 %)"))
+        if preset == "accurate":
+            for probe in study.PISTON_FRONT_PROBES:
+                register(Check(f"piston front peak at {probe} / theory (accurate)", level, (run,),
+                               study_measure("piston", f"front {probe}"), AtMost(1.10),
+                               "docs/accuracy.md, goals for the accurate preset (front <= 1.10)"))
+
+
+def _register_plate(level: str, runs: dict[str, SceneRun], goals: dict[str, tuple[Goal, Goal]], claim: str) -> None:
+    for preset, run in runs.items():
+        mean_goal, overshoot_goal = goals[preset]
+        register(Check(f"plate V = 4 pure: acoustic mean / theory at P2 ({preset})", level, (run,),
+                       acoustic("ratio"), mean_goal, claim))
+        register(Check(f"plate V = 4 pure: overshoot at P2 ({preset})", level, (run,), acoustic("overshoot"),
+                       overshoot_goal, claim))
+
+
+def _register_impulse(level: str, dx: float) -> None:
+    runs = tuple(SceneRun("plate2d", ("numerics.preset=accurate", f"resolution.dx={dx!r}", "plate.velocity=4.0",
+                                      "fluid.aeration=0.0", f"fluid.c0={c0!r}", "time.end=0.003", NO_FRAMES))
+                 for c0 in (200.0, 600.0, 1480.0))
+    register(Check("P2 impulse over c0 = 200, 600, 1480 m/s: max / min - 1 (accurate)", level, runs, impulse_spread,
+                   AtMost(0.10), "docs/accuracy.md, centre impulse over c0 within 10 %"))
+
+
+def _register_still_tank(level: str, dx: float, claim: str) -> None:
+    run = HardCaseRun(STILL_TANK, dx)
+    register(Check("still tank 2 s: worst probe / rho0 g (H - z) - 1", level, (run,),
+                   hard_case_metric("worst_pressure_error"), Between(-0.10, 0.10), claim))
+    register(Check("still tank 2 s: surface drift (dx)", level, (run,), hard_case_metric("surface_drift_dx"),
+                   AtMost(0.1), claim))
+    register(Check("still tank 2 s: largest speed / sqrt(g H)", level, (run,),
+                   hard_case_metric("max_speed_over_sqrt_gh"), AtMost(0.005), claim))
+
+
+MARTIN_MOYCE = ("tank.water_length=0.3", "tank.water_depth=0.6", "fluid.c0=50", "time.end=0.45")
+
+
+def _register_front(level: str, dx: float, goals: tuple[Goal, Goal], claim: str) -> None:
+    run = SceneRun("dambreak2d", (*MARTIN_MOYCE, f"resolution.dx={dx!r}"))
+    their, own = goals
+    register(Check("dam-break front on Martin & Moyce's clock: worst relative error of Z", level, (run,),
+                   front_worst(aligned=True), their, claim))
+    register(Check("dam-break front on the run's own clock: worst relative error of Z", level, (run,),
+                   front_worst(aligned=False), own, claim))
+
+
+def _register_matrix(dx: float) -> dict[str, SceneRun]:
+    """The 12-case matrix with each preset; returns the V = 4 pure-water run of each preset."""
+    v4_pure = {}
+    goal_count = matrix_goal_count()
+    reference = load_reference()
+    for preset in PRESETS:
+        runs = []
+        for case in sweep.matrix_cases():
+            run = SceneRun("plate2d", (f"numerics.preset={preset}", f"resolution.dx={dx!r}", *case.overrides()))
+            runs.append(run)
+            pure = same_aeration(case.aeration, 0.0)
+            if pure and case.velocity == 4.0:
+                v4_pure[preset] = run
+            label = f"V = {case.velocity:g}, aeration {case.aeration * PERCENT:g} %, c0 {case.c0:g}"
+            register(Check(f"matrix {label}: P2 peak (bar) ({preset})", "full", (run,), p2_peak_bar, None,
+                           "README, Results at a glance", unit="bar"))
+            experiment = reference.peak(case.aeration, case.velocity, matrix_results.ACOUSTIC_PROBE)
+            if experiment is not None and experiment.experiment_bar is not None:
+                register(Check(f"matrix {label}: P2 peak / experiment ({preset})", "full", (run,),
+                               p2_over_experiment,
+                               Within(1.0, matrix_results.PEAK_TOLERANCE) if pure else None,
+                               "docs/reproduction.md, accuracy goals (pure water: 10 %)"))
+        register(Check(f"matrix: matrix-report goals met, of {goal_count} ({preset})", "full", tuple(runs),
+                       matrix_goals_met, AtLeast(goal_count), "README, Results at a glance (seed 13, accurate 27)"))
+    return v4_pure
+
+
+def _builtin() -> None:
+    # quick: coarse, the tests' tolerances (a few minutes on two cores)
+    _register_piston("quick", 0.04, {"seed": 0.05, "accurate": 0.05})
+    seed_plate = SceneRun("plate2d", (*study.CaseSpec("plate", 0.04, None, None, None, "seed").overrides(),
+                                      "time.cfl=0.2", NO_FRAMES))  # C = 0.2 at dx = 0.04: tests/test_physics.py
+    accurate_plate = SceneRun("plate2d", (*study.CaseSpec("plate", 0.04, None, None, None, "accurate").overrides(),
+                                          NO_FRAMES))
+    _register_plate("quick", {"seed": seed_plate, "accurate": accurate_plate},
+                    {"seed": (Within(1.0, 0.10), AtMost(1.8)), "accurate": (Within(1.0, 0.07), AtMost(1.10))},
+                    "tests/test_physics.py, tests/test_numerics_presets.py (dx = 0.04)")
+    _register_impulse("quick", 0.04)
+    _register_still_tank("quick", 0.04, "docs/hard-cases.md, still-tank-2s (dx = 0.04)")
+    _register_front("quick", 0.02, (AtMost(0.10), AtMost(0.25)),
+                    "tests/test_dambreak.py (their clock, dx = 0.02: 10 %); docs/dambreak.md (the run's clock, "
+                    "dx = 0.01 and 0.005: worst 17.6 and 20.7 %)")
+    # full: the docs' resolutions and goals
+    _register_piston("full", 0.01, {"seed": 0.05, "accurate": 0.02})
+    v4_pure = _register_matrix(0.01)
+    _register_plate("full", v4_pure,
+                    {"seed": (Within(1.0, matrix_results.MEAN_TOLERANCE_PURE), AtMost(matrix_results.OVERSHOOT_LIMIT)),
+                     "accurate": (Within(1.0, 0.03), AtMost(1.10))},
+                    "docs/reproduction.md (seed: 5 %, 1.2); docs/accuracy.md (accurate: 3 %, 1.10)")
+    _register_impulse("full", 0.02)
+    _register_still_tank("full", None, "docs/hard-cases.md, still-tank-2s")
+    _register_front("full", 0.005, (AtMost(0.05), AtMost(0.05)), "docs/dambreak.md, front within 5 % at dx = 0.005")
+    register(Check("dam break S1 peak (mbar), dx = 0.00125", "full",
+                   (SceneRun("dambreak2d", ("resolution.dx=0.00125", "time.end=0.44")),), wall_peak_mbar("S1"),
+                   lobovsky_band_mbar(1), "docs/dambreak.md, S1 inside Lobovsky's band at dx = 0.00125",
+                   unit="mbar"))
+
+
+
+# --------------------------------------------------------------------------- running
+
+
+@dataclass
+class Row:
+    check: Check
+    value: float = math.nan
+    met: bool | None = None  # None: recorded only (no goal)
+    wall_s: float = 0.0
+    note: str = ""
+
+    @property
+    def result(self) -> str:
+        if self.met is None:
+            return "-" if not self.note else f"not measured ({self.note})"
+        return ("met" if self.met else "missed") + (f" ({self.note})" if self.note else "")
+
+    def as_dict(self) -> dict:
+        c = self.check
+        return dict(check=c.name, level=c.level, goal=None if c.goal is None else str(c.goal), value=self.value,
+                    unit=c.unit, met=self.met, result=self.result, wall_s=self.wall_s, claim=c.claim,
+                    runs=[case_stem(k) for k in c.cases])
+
+
+def case_stem(case: Case) -> str:
+    return case.stem
+
+
+@dataclass
+class Runner:
+    """Runs the cases the checks read, each once, into `folder`, on the backend already started."""
+
+    folder: Path
+    arch: str = "cpu"
+    fp: int = 32
+    results: dict[str, Any] = field(default_factory=dict)
+    walls: dict[str, float] = field(default_factory=dict)
+    failures: dict[str, str] = field(default_factory=dict)
+
+    def get(self, case: Case):
+        key = case.stem
+        if key not in self.results and key not in self.failures:
+            start = clock.perf_counter()
+            try:
+                self.results[key] = self._produce(case)
+            except Exception as exc:  # a blow-up or a failed hard case is a result of the row, not a crash
+                from taichi_sph.sph.health import BlowUp
+                if not isinstance(exc, BlowUp):
+                    raise
+                self.failures[key] = str(exc)
+            self.walls[key] = clock.perf_counter() - start
+        if key in self.failures:
+            raise ValueError(f"{key}: {self.failures[key]}")
+        return self.results[key]
+
+    def _produce(self, case: Case):
+        if isinstance(case, HardCaseRun):
+            return hard_cases.CASES[case.case].run(case.dx)
+        from taichi_sph.io.runner import execute
+
+        s = case.load_scene()
+        path = self.folder / f"{case.stem}.h5"
+        start = clock.perf_counter()
+        execute(s, path, arch=self.arch, fp=self.fp, force=True, progress=False, overrides=case.overrides())
+        return RunResult(scene=s, file=read_run(path), wall_s=clock.perf_counter() - start)
+
+
+def evaluate(check: Check, runner: Runner) -> Row:
+    row = Row(check)
+    try:
+        results = [runner.get(c) for c in check.cases]
+        row.value = float(check.measure(*results))
+        if not math.isfinite(row.value):
+            raise ValueError("the measure is not finite")
+        row.met = None if check.goal is None else bool(check.goal.met(row.value))
+    except ValueError as exc:
+        row.met, row.note = (False if check.goal is not None else None), str(exc)
+    row.wall_s = sum(runner.walls.get(c.stem, 0.0) for c in check.cases)
+    return row
+
+
+def select(level: str, only: Sequence[str] = ()) -> list[Check]:
+    """The checks of `level`, those whose name matches one of the `only` patterns (fnmatch) if given."""
+    chosen = [c for c in registry() if c.level == level]
+    if only:
+        unmatched = [p for p in only if not any(fnmatch.fnmatchcase(c.name, p) for c in chosen)]
+        if unmatched:
+            raise UsageError(f"--only {unmatched[0]}: no {level} check matches; expected a name or pattern of "
+                             f"`taichi-sph validate --list --level {level}`")
+        chosen = [c for c in chosen if any(fnmatch.fnmatchcase(c.name, p) for p in only)]
+    return chosen
+
+
+# --------------------------------------------------------------------------- the stamp
+
+
+def _commit() -> str:
+    """`git describe --always --dirty` of the package's checkout, else the package version."""
+    root = Path(__file__).resolve().parents[2]
+    if (root / ".git").exists():
+        try:
+            done = subprocess.run(["git", "-C", str(root), "describe", "--always", "--dirty", "--tags"],
+                                  capture_output=True, text=True, timeout=10)
+            if done.returncode == 0 and done.stdout.strip():
+                return done.stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            pass
+    return f"taichi-sph {__version__}"
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def stamp(level: str, command: str) -> dict:
+    started = backend.current()
+    import taichi as ti
+    return dict(date=datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), commit=_commit(),
+                cpu=_cpu_model(), cores=os.cpu_count(), virtual_machine=awake.on_virtual_machine(),
+                backend=f"{started.arch} ({started.started}), f{started.fp}",
+                taichi=".".join(str(v) for v in ti.__version__),
+                level=level, command=command)
+
+
+# --------------------------------------------------------------------------- output
+
+
+def _value(row: Row) -> str:
+    if not math.isfinite(row.value):
+        return "n/a"
+    return f"{row.value:.4g}" + (f" {row.check.unit}" if row.check.unit else "")
+
+
+def markdown(rows: list[Row], info: dict, runs: list[dict]) -> str:
+    met = sum(r.met is True for r in rows)
+    judged = sum(r.met is not None for r in rows)
+    lines = ["# Validation", "",
+             f"`{info['command']}`: {info['date']}, commit {info['commit']}, {info['cpu']} ({info['cores']} cores"
+             + (", a virtual machine" if info["virtual_machine"] else "") + f"), {info['backend']}, "
+             f"Taichi {info['taichi']}; {info['wall_s']:.0f} s in all. **{met} of {judged} goals met.**", "",
+             "Wall time: the runs a row reads, end to end with compilation (a run shared by rows counts in each).",
+             ""]
+    cells = [(r.check.name.replace("|", "\\|"), "-" if r.check.goal is None else str(r.check.goal), _value(r),
+              r.result, f"{r.wall_s:.1f}", r.check.claim) for r in rows]
+    lines += markdown_table(("check", "goal", "value", "result", "wall (s)", "claimed in"), cells)
+    lines += ["", "## Runs", ""]
+    lines += markdown_table(("run", "scene", "overrides", "wall (s)"),
+                            [(r["run"], r["scene"], f"`{' '.join(r['overrides'])}`" if r["overrides"] else "-",
+                              f"{r['wall_s']:.1f}") for r in runs])
+    return "\n".join(lines) + "\n"
+
+
+def _runs_table(checks: list[Check], runner: Runner) -> list[dict]:
+    seen, out = set(), []
+    for c in checks:
+        for k in c.cases:
+            if k.stem in seen:
+                continue
+            seen.add(k.stem)
+            scene, overrides = ((k.scene, list(k.settings)) if isinstance(k, SceneRun)
+                                else (hard_cases.CASES[k.case].scene,
+                                      hard_cases.CASES[k.case].overrides()
+                                      + ([f"resolution.dx={k.dx:g}"] if k.dx is not None else [])))
+            out.append(dict(run=k.stem, scene=str(scene), overrides=overrides, wall_s=runner.walls.get(k.stem, 0.0),
+                            failed=runner.failures.get(k.stem)))
+    return out
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def add_parser(subparsers) -> None:
+    q = subparsers.add_parser("validate", help="re-measure every analytic and experimental check the docs claim")
+    q.add_argument("--level", default="quick", help="quick (coarse, minutes) or full (the docs' resolutions)")
+    q.add_argument("--json", action="store_true", help="the rows and the stamp as JSON on stdout")
+    q.add_argument("--out", metavar="DIR", help="write DIR/validation.md and DIR/validation.json")
+    q.add_argument("--runs", metavar="DIR", help="keep the run files in DIR (default: a temporary directory, "
+                                                  "removed at the end)")
+    q.add_argument("--only", nargs="+", metavar="NAME", default=(),
+                   help="only the checks whose names match these (shell patterns, e.g. 'piston*')")
+    q.add_argument("--list", action="store_true", help="list the level's checks and their goals; run nothing")
+    q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
+    q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
+    awake.add_option(q)
+
+
+def _command(args) -> str:
+    """The command line that gave these rows, for the stamp."""
+    words = ["taichi-sph validate", f"--level {args.level}"]
+    if args.only:
+        words.append("--only " + " ".join(f"'{p}'" for p in args.only))
+    words += [f"--{k} {getattr(args, k)}" for k in ("out", "runs") if getattr(args, k)]
+    words += [f"--arch {args.arch}"] if args.arch != "cpu" else []
+    words += [f"--fp {args.fp}"] if args.fp != "32" else []
+    return " ".join(words)
+
+
+def cmd_validate(args) -> int:
+    if args.level not in LEVELS:
+        raise UsageError(f"--level {args.level}: expected one of {', '.join(LEVELS)}")
+    if args.fp not in ("32", "64"):
+        raise UsageError(f"--fp {args.fp}: expected 32 or 64")
+    if args.arch not in backend.ARCHES:
+        raise UsageError(f"--arch {args.arch}: unknown backend; expected one of {', '.join(backend.ARCHES)}")
+    checks = select(args.level, args.only)
+    if args.list:
+        for c in checks:
+            print(f"{c.name}  [{'recorded' if c.goal is None else c.goal}]  ({c.claim})")
+        return 0
+    out = Path(args.out) if args.out else None
+    if out is not None and out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory")
+    for c in checks:  # every scene validated before anything runs
+        for k in c.cases:
+            k.load_scene() if isinstance(k, SceneRun) else hard_cases.CASES[k.case].load(k.dx)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    start = clock.perf_counter()
+    # stdout is the table or the JSON alone: what Taichi prints as it starts goes to stderr
+    with contextlib.redirect_stdout(sys.stderr), \
+            tempfile.TemporaryDirectory(prefix="taichi-sph-validate-") as scratch:
+        awake.start_backend(args.arch, int(args.fp), args.keep_awake)
+        folder = Path(args.runs) if args.runs else Path(scratch)
+        folder.mkdir(parents=True, exist_ok=True)
+        runner = Runner(folder, args.arch, int(args.fp))
+        rows = []
+        for c in checks:
+            rows.append(evaluate(c, runner))
+            r = rows[-1]
+            print(f"validate: {c.name}: {_value(r)} [{c.goal if c.goal is not None else 'recorded'}] {r.result} "
+                  f"({r.wall_s:.1f} s)", file=sys.stderr, flush=True)
+        info = dict(stamp(args.level, _command(args)), wall_s=clock.perf_counter() - start)
+        runs = _runs_table(checks, runner)
+    document = dict(stamp=info, rows=[r.as_dict() for r in rows], runs=runs)
+    if out is not None:
+        (out / "validation.md").write_text(markdown(rows, info, runs))
+        (out / "validation.json").write_text(json.dumps(document, indent=1, default=float) + "\n")
+    if args.json:
+        print(json.dumps(document, indent=1, default=float))
+    else:
+        print(markdown(rows, info, runs), end="")
+    missed = [r for r in rows if r.met is False]
+    if missed:
+        print(f"validate: {len(missed)} of {sum(r.met is not None for r in rows)} goals missed: "
+              + "; ".join(r.check.name for r in missed), file=sys.stderr)
+    return 1 if missed else 0
+
