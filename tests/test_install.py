@@ -161,7 +161,7 @@ def test_the_wheel_holds_every_module_scene_and_reference_table(installed):
         in_wheel = set(z.namelist())
     package = installed.source / "taichi_sph"
     expected = {f"taichi_sph/{p.relative_to(package).as_posix()}" for p in package.rglob("*")
-                if p.is_file() and p.suffix in (".py", ".csv", ".toml")}
+                if p.is_file() and (p.suffix in (".py", ".csv", ".toml") or p.name == "py.typed")}
     expected |= {f"taichi_sph/scenes/{p.name}" for p in (installed.source / "scenes").glob("*")
                  if p.suffix in (".py", ".toml")}
     assert any(p.endswith("reference/plate_peak_pressures.csv") for p in expected)  # the walk saw them

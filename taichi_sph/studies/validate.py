@@ -53,7 +53,7 @@ from taichi_sph import __version__
 from taichi_sph.analysis import dambreak, series
 from taichi_sph.analysis import report as run_report
 from taichi_sph.config import scene as scene_mod
-from taichi_sph.errors import UsageError
+from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
 from taichi_sph.io.hdf5 import RunFile, read_run
 from taichi_sph.platform import awake, backend
 from taichi_sph.studies import cases, hard_cases, matrix_results, study, sweep
@@ -683,12 +683,17 @@ def cmd_validate(args) -> int:
     with contextlib.redirect_stdout(sys.stderr), \
             tempfile.TemporaryDirectory(prefix="taichi-sph-validate-") as scratch:
         awake.start_backend(args.arch, int(args.fp), args.keep_awake)
+        from taichi_sph.io.runner import Interrupted  # imports Taichi, started just now
         folder = Path(args.runs) if args.runs else Path(scratch)
         folder.mkdir(parents=True, exist_ok=True)
         runner = Runner(folder, args.arch, int(args.fp))
         rows = []
         for c in checks:
-            rows.append(evaluate(c, runner))
+            try:
+                rows.append(evaluate(c, runner))
+            except (Interrupted, KeyboardInterrupt):  # the engine's SIGINT / SIGTERM, a Ctrl-C in a hard case
+                print("validate: interrupted; nothing written", file=sys.stderr)
+                return EXIT_INTERRUPTED
             r = rows[-1]
             print(f"validate: {c.name}: {_value(r)} [{c.goal if c.goal is not None else 'recorded'}] {r.result} "
                   f"({r.wall_s:.1f} s)", file=sys.stderr, flush=True)
