@@ -6,14 +6,14 @@ of the runs it reads. The checks are a registry, CHECKS; each entry says which r
 analysis.series and analysis.report, studies.study, studies.matrix_results, studies.hard_cases),
 and its goal. Adding a row is one call:
 
-    from taichi_sph.studies.validate import AtMost, SceneRun, register, Check
+    from taichi_sph.studies.validate import Check, SceneRun, Within, register, study_measure
 
     register(Check(
-        name="piston plateau / theory (accurate)",        # the row's label; unique within its level
-        level="quick",                                    # "quick" (coarse, CI) or "full" (the docs' resolution)
-        cases=(SceneRun("piston2d", ("numerics.preset=accurate", "resolution.dx=0.04")),),
-        measure=lambda run: plateau(run) / theory(run),   # one argument per case: a RunResult (SceneRun)
-        goal=Within(1.0, 0.02),                           # or AtMost, AtLeast, Between; None: recorded only
+        name="piston plateau / theory (accurate, dx = 0.02)",   # the row's label; unique within its level
+        level="full",                                   # "quick" (coarse, CI) or "full" (the docs' resolutions)
+        cases=(SceneRun("piston2d", ("numerics.preset=accurate", "resolution.dx=0.02")),),
+        measure=study_measure("piston", "plateau"),     # measure(*one result per case) -> float
+        goal=Within(1.0, 0.02),                         # or AtMost, AtLeast, Between; None: recorded only
         claim="docs/accuracy.md, goals for the accurate preset",
     ))
 
@@ -166,7 +166,7 @@ class RunResult:
         return self.file.probes[name]
 
 
-Case = SceneRun | HardCaseRun
+RunSpec = SceneRun | HardCaseRun
 
 
 @dataclass(frozen=True)
@@ -175,7 +175,7 @@ class Check:
 
     name: str
     level: str
-    cases: tuple[Case, ...]
+    cases: tuple[RunSpec, ...]
     measure: Callable[..., float]
     goal: Goal | None
     claim: str
@@ -185,16 +185,17 @@ class Check:
 CHECKS: list[Check] = []  # the registry: the built-in checks (_builtin) first, then any registered later
 
 
+_builtin_registered = False
+
+
 def registry() -> list[Check]:
     """Every registered check; the built-in ones are registered on first use (they read the
     reference tables, which importing the command line should not)."""
-    if not _built:
-        _built.append(True)
+    global _builtin_registered
+    if not _builtin_registered:
+        _builtin_registered = True
         _builtin()
     return CHECKS
-
-
-_built: list[bool] = []
 
 
 def register(check: Check) -> Check:
@@ -476,11 +477,7 @@ class Row:
         c = self.check
         return dict(check=c.name, level=c.level, goal=None if c.goal is None else str(c.goal), value=self.value,
                     unit=c.unit, met=self.met, result=self.result, wall_s=self.wall_s, claim=c.claim,
-                    runs=[case_stem(k) for k in c.cases])
-
-
-def case_stem(case: Case) -> str:
-    return case.stem
+                    runs=[k.stem for k in c.cases])
 
 
 @dataclass
@@ -494,7 +491,7 @@ class Runner:
     walls: dict[str, float] = field(default_factory=dict)
     failures: dict[str, str] = field(default_factory=dict)
 
-    def get(self, case: Case):
+    def get(self, case: RunSpec):
         key = case.stem
         if key not in self.results and key not in self.failures:
             start = clock.perf_counter()
@@ -510,7 +507,7 @@ class Runner:
             raise ValueError(f"{key}: {self.failures[key]}")
         return self.results[key]
 
-    def _produce(self, case: Case):
+    def _produce(self, case: RunSpec):
         if isinstance(case, HardCaseRun):
             return hard_cases.CASES[case.case].run(case.dx)
         from taichi_sph.io.runner import execute
@@ -597,7 +594,9 @@ def _value(row: Row) -> str:
 def markdown(rows: list[Row], info: dict, runs: list[dict]) -> str:
     met = sum(r.met is True for r in rows)
     judged = sum(r.met is not None for r in rows)
-    lines = ["# Validation", "",
+    unfinished = ([f"**Unfinished: {info['rows_done']} of the {info['rows_asked']} rows asked for.**", ""]
+                  if not info.get("finished", True) else [])
+    lines = ["# Validation", "", *unfinished,
              f"`{info['command']}`: {info['date']}, commit {info['commit']}, {info['cpu']} ({info['cores']} cores"
              + (", a virtual machine" if info["virtual_machine"] else "") + f"), {info['backend']}, "
              f"Taichi {info['taichi']}; {info['wall_s']:.0f} s in all. **{met} of {judged} goals met.**", "",
@@ -688,21 +687,34 @@ def cmd_validate(args) -> int:
         folder.mkdir(parents=True, exist_ok=True)
         runner = Runner(folder, args.arch, int(args.fp))
         rows = []
+
+        def record(finished: bool) -> tuple[dict, list[dict]]:
+            """The stamp and the runs so far; written to --out after every row, so that a long
+            full level that is stopped keeps the rows it made (the stamp says how many)."""
+            info = dict(stamp(args.level, _command(args)), wall_s=clock.perf_counter() - start,
+                        rows_done=len(rows), rows_asked=len(checks), finished=finished)
+            runs = _runs_table([r.check for r in rows], runner)
+            if out is not None:
+                (out / "validation.md").write_text(markdown(rows, info, runs))
+                document = dict(stamp=info, rows=[r.as_dict() for r in rows], runs=runs)
+                (out / "validation.json").write_text(json.dumps(document, indent=1, default=float) + "\n")
+            return info, runs
+
         for c in checks:
             try:
                 rows.append(evaluate(c, runner))
             except (Interrupted, KeyboardInterrupt):  # the engine's SIGINT / SIGTERM, a Ctrl-C in a hard case
-                print("validate: interrupted; nothing written", file=sys.stderr)
+                print(f"validate: interrupted after {len(rows)} of {len(checks)} rows"
+                      + (f"; {out / 'validation.md'} holds them" if out is not None and rows else ""),
+                      file=sys.stderr)
                 return EXIT_INTERRUPTED
             r = rows[-1]
             print(f"validate: {c.name}: {_value(r)} [{c.goal if c.goal is not None else 'recorded'}] {r.result} "
                   f"({r.wall_s:.1f} s)", file=sys.stderr, flush=True)
-        info = dict(stamp(args.level, _command(args)), wall_s=clock.perf_counter() - start)
-        runs = _runs_table(checks, runner)
+            if out is not None:
+                record(finished=False)
+        info, runs = record(finished=True)
     document = dict(stamp=info, rows=[r.as_dict() for r in rows], runs=runs)
-    if out is not None:
-        (out / "validation.md").write_text(markdown(rows, info, runs))
-        (out / "validation.json").write_text(json.dumps(document, indent=1, default=float) + "\n")
     if args.json:
         print(json.dumps(document, indent=1, default=float))
     else:
