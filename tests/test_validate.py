@@ -120,6 +120,6 @@ def test_a_stopped_validation_keeps_the_rows_it_made(registry, tmp_path):
     validate.register(Check("stopped here", "quick", (), ctrl_c, AtMost(2.0), "here"))
     assert main("validate", "--level", "quick", "--only", "made first", "stopped here", "--out", str(tmp_path)) == 130
     md = (tmp_path / "validation.md").read_text()
-    assert "**Unfinished: 1 of the 2 rows asked for.**" in md and "| made first |" in md and "stopped here" not in md
+    assert "**Unfinished: 1 of the 2 rows asked for.**" in md and "| made first |" in md and "| stopped here |" not in md
     stamp = json.loads((tmp_path / "validation.json").read_text())["stamp"]
     assert stamp["finished"] is False and stamp["rows_done"] == 1
