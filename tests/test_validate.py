@@ -120,6 +120,14 @@ def test_a_stopped_validation_keeps_the_rows_it_made(registry, tmp_path):
     validate.register(Check("stopped here", "quick", (), ctrl_c, AtMost(2.0), "here"))
     assert main("validate", "--level", "quick", "--only", "made first", "stopped here", "--out", str(tmp_path)) == 130
     md = (tmp_path / "validation.md").read_text()
-    assert "**Unfinished: 1 of the 2 rows asked for.**" in md and "| made first |" in md and "| stopped here |" not in md
+    assert "**Unfinished: 1 of the 2 rows asked for.**" in md
+    assert "| made first |" in md and "| stopped here |" not in md
     stamp = json.loads((tmp_path / "validation.json").read_text())["stamp"]
     assert stamp["finished"] is False and stamp["rows_done"] == 1
+
+
+def test_only_picks_rows_in_the_order_of_its_patterns():
+    names = [c.name for c in validate.select("full", ["still tank*", "piston plateau*", "still tank 2 s: surface*"])]
+    assert names == ["still tank 2 s: worst probe / rho0 g (H - z) - 1", "still tank 2 s: surface drift (dx)",
+                     "still tank 2 s: largest speed / sqrt(g H)", "piston plateau / theory (seed)",
+                     "piston plateau / theory (accurate)"]

@@ -534,15 +534,19 @@ def evaluate(check: Check, runner: Runner) -> Row:
 
 
 def select(level: str, only: Sequence[str] = ()) -> list[Check]:
-    """The checks of `level`, those whose name matches one of the `only` patterns (fnmatch) if given."""
+    """The checks of `level` in the registry's order; with `only`, those whose names match one
+    of its patterns (fnmatch), in the order of the patterns (the registry's within one)."""
     chosen = [c for c in registry() if c.level == level]
-    if only:
-        unmatched = [p for p in only if not any(fnmatch.fnmatchcase(c.name, p) for c in chosen)]
-        if unmatched:
-            raise UsageError(f"--only {unmatched[0]}: no {level} check matches; expected a name or pattern of "
-                             f"`taichi-sph validate --list --level {level}`")
-        chosen = [c for c in chosen if any(fnmatch.fnmatchcase(c.name, p) for p in only)]
-    return chosen
+    if not only:
+        return chosen
+    unmatched = [p for p in only if not any(fnmatch.fnmatchcase(c.name, p) for c in chosen)]
+    if unmatched:
+        raise UsageError(f"--only {unmatched[0]}: no {level} check matches; expected a name or pattern of "
+                         f"`taichi-sph validate --list --level {level}`")
+    ordered: list[Check] = []
+    for pattern in only:
+        ordered += [c for c in chosen if fnmatch.fnmatchcase(c.name, pattern) and c not in ordered]
+    return ordered
 
 
 # --------------------------------------------------------------------------- the stamp
@@ -639,7 +643,7 @@ def add_parser(subparsers) -> None:
     q.add_argument("--runs", metavar="DIR", help="keep the run files in DIR (default: a temporary directory, "
                                                   "removed at the end)")
     q.add_argument("--only", nargs="+", metavar="NAME", default=(),
-                   help="only the checks whose names match these (shell patterns, e.g. 'piston*')")
+                   help="only the checks whose names match these (shell patterns, e.g. 'piston*'), in this order")
     q.add_argument("--list", action="store_true", help="list the level's checks and their goals; run nothing")
     q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
     q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
@@ -688,11 +692,13 @@ def cmd_validate(args) -> int:
         runner = Runner(folder, args.arch, int(args.fp))
         rows = []
 
+        started = stamp(args.level, _command(args))  # the commit and the date the rows started from
+
         def record(finished: bool) -> tuple[dict, list[dict]]:
             """The stamp and the runs so far; written to --out after every row, so that a long
             full level that is stopped keeps the rows it made (the stamp says how many)."""
-            info = dict(stamp(args.level, _command(args)), wall_s=clock.perf_counter() - start,
-                        rows_done=len(rows), rows_asked=len(checks), finished=finished)
+            info = dict(started, wall_s=clock.perf_counter() - start, rows_done=len(rows), rows_asked=len(checks),
+                        finished=finished)
             runs = _runs_table([r.check for r in rows], runner)
             if out is not None:
                 (out / "validation.md").write_text(markdown(rows, info, runs))
