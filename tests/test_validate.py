@@ -131,3 +131,14 @@ def test_only_picks_rows_in_the_order_of_its_patterns():
     assert names == ["still tank 2 s: worst probe / rho0 g (H - z) - 1", "still tank 2 s: surface drift (dx)",
                      "still tank 2 s: largest speed / sqrt(g H)", "piston plateau / theory (seed)",
                      "piston plateau / theory (accurate)"]
+
+
+def test_a_run_kept_in_the_runs_folder_is_read_again(tmp_path, capsys):
+    argv = ("validate", "--level", "quick", "--only", "piston plateau / theory (seed)", "--runs", str(tmp_path),
+            "--json")
+    assert main(*argv) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert main(*argv) == 0
+    second = json.loads(capsys.readouterr().out)
+    assert [r["kept"] for r in first["runs"]] == [False] and [r["kept"] for r in second["runs"]] == [True]
+    assert second["rows"][0]["value"] == first["rows"][0]["value"]

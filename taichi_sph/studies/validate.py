@@ -53,7 +53,7 @@ from taichi_sph import __version__
 from taichi_sph.analysis import dambreak, series
 from taichi_sph.analysis import report as run_report
 from taichi_sph.config import scene as scene_mod
-from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
+from taichi_sph.errors import EXIT_INTERRUPTED, OutputError, UsageError
 from taichi_sph.io.hdf5 import RunFile, read_run
 from taichi_sph.platform import awake, backend
 from taichi_sph.studies import cases, hard_cases, matrix_results, study, sweep
@@ -490,6 +490,7 @@ class Runner:
     results: dict[str, Any] = field(default_factory=dict)
     walls: dict[str, float] = field(default_factory=dict)
     failures: dict[str, str] = field(default_factory=dict)
+    kept: set[str] = field(default_factory=set)  # runs taken from an earlier validate's files in `folder`
 
     def get(self, case: RunSpec):
         key = case.stem
@@ -502,7 +503,7 @@ class Runner:
                 if not isinstance(exc, BlowUp):
                     raise
                 self.failures[key] = str(exc)
-            self.walls[key] = clock.perf_counter() - start
+            self.walls[key] = self.results[key].wall_s if key in self.kept else clock.perf_counter() - start
         if key in self.failures:
             raise ValueError(f"{key}: {self.failures[key]}")
         return self.results[key]
@@ -514,9 +515,29 @@ class Runner:
 
         s = case.load_scene()
         path = self.folder / f"{case.stem}.h5"
+        kept = self._kept(path, s, case)
+        if kept is not None:
+            self.kept.add(case.stem)
+            return kept
         start = clock.perf_counter()
         execute(s, path, arch=self.arch, fp=self.fp, force=True, progress=False, overrides=case.overrides())
         return RunResult(scene=s, file=read_run(path), wall_s=clock.perf_counter() - start)
+
+    def _kept(self, path: Path, s: scene_mod.Scene, case: SceneRun) -> RunResult | None:
+        """An earlier validate's complete run file at `path` with the same scene text, overrides,
+        backend, precision and package version, or None. Its wall time is the run loop's, as the
+        file records it (compilation not included)."""
+        if not path.is_file():
+            return None
+        try:
+            f = read_run(path)
+        except OutputError:
+            return None
+        a = f.attrs
+        same = (a.get("status") == "complete" and f.scene_text == s.text and a.get("arch") == self.arch
+                and int(a.get("fp", 0)) == self.fp and a.get("version") == __version__
+                and json.loads(a.get("overrides", "[]")) == case.overrides())
+        return RunResult(scene=s, file=f, wall_s=float(a.get("wall_time", math.nan))) if same else None
 
 
 def evaluate(check: Check, runner: Runner) -> Row:
@@ -612,7 +633,8 @@ def markdown(rows: list[Row], info: dict, runs: list[dict]) -> str:
     lines += ["", "## Runs", ""]
     lines += markdown_table(("run", "scene", "overrides", "wall (s)"),
                             [(r["run"], r["scene"], f"`{' '.join(r['overrides'])}`" if r["overrides"] else "-",
-                              f"{r['wall_s']:.1f}") for r in runs])
+                              f"{r['wall_s']:.1f}" + (" (an earlier run's loop, kept)" if r["kept"] else ""))
+                             for r in runs])
     return "\n".join(lines) + "\n"
 
 
@@ -628,7 +650,7 @@ def _runs_table(checks: list[Check], runner: Runner) -> list[dict]:
                                       hard_cases.CASES[k.case].overrides()
                                       + ([f"resolution.dx={k.dx:g}"] if k.dx is not None else [])))
             out.append(dict(run=k.stem, scene=str(scene), overrides=overrides, wall_s=runner.walls.get(k.stem, 0.0),
-                            failed=runner.failures.get(k.stem)))
+                            kept=k.stem in runner.kept, failed=runner.failures.get(k.stem)))
     return out
 
 
@@ -641,7 +663,9 @@ def add_parser(subparsers) -> None:
     q.add_argument("--json", action="store_true", help="the rows and the stamp as JSON on stdout")
     q.add_argument("--out", metavar="DIR", help="write DIR/validation.md and DIR/validation.json")
     q.add_argument("--runs", metavar="DIR", help="keep the run files in DIR (default: a temporary directory, "
-                                                  "removed at the end)")
+                                                  "removed at the end); a complete file there from an earlier "
+                                                  "validate of the same scene, overrides, backend and version is "
+                                                  "read instead of rerun (use a fresh DIR after changing the solver)")
     q.add_argument("--only", nargs="+", metavar="NAME", default=(),
                    help="only the checks whose names match these (shell patterns, e.g. 'piston*'), in this order")
     q.add_argument("--list", action="store_true", help="list the level's checks and their goals; run nothing")
