@@ -59,7 +59,7 @@ def __getattr__(name: str) -> Any:
 def _toml_value(key: str, value: Any) -> str:
     """A Python value as the TOML text `--set key=TEXT` would give (strings quoted, so that
     "true" stays a string)."""
-    if isinstance(value, bool):
+    if isinstance(value, (bool, np.bool_)):
         return "true" if value else "false"
     if isinstance(value, (int, float, np.integer, np.floating)):
         x = float(value) if isinstance(value, (float, np.floating)) else int(value)
