@@ -2,11 +2,12 @@
 
 Each check is one row: what is measured, its goal, the value, met or missed, and the wall time
 of the runs it reads. The checks are a registry, CHECKS; each entry says which runs it reads
-(`cases`), how a value comes out of them (`measure`, built from the existing analysis:
-analysis.series and analysis.report, studies.study, studies.matrix_results, studies.hard_cases),
-and its goal. Adding a row is one call:
+(`cases`), how a value comes out of them (`measure`) and its goal. The built-in rows and their
+measures, built from the existing analysis, are in studies/validate_checks.py. Adding a row is
+one call:
 
-    from taichi_sph.studies.validate import Check, SceneRun, Within, register, study_measure
+    from taichi_sph.studies.validate import Check, SceneRun, Within, register
+    from taichi_sph.studies.validate_checks import study_measure
 
     register(Check(
         name="piston plateau / theory (accurate, dx = 0.02)",   # the row's label; unique within its level
@@ -18,9 +19,9 @@ and its goal. Adding a row is one call:
     ))
 
 Runs are shared: two checks naming the same scene and overrides read one run. A SceneRun
-goes through the engine of `taichi-sph run` (io.runner.execute) to an HDF5 file; a
-HardCaseRun runs a case of studies.hard_cases and gives its Outcome. A measure that raises
-ValueError, or a run that blows up, makes its row missed with the reason.
+goes through the engine of `taichi-sph run` (io.runner.execute) to an HDF5 file and gives the
+measure a RunResult; a HardCaseRun runs a case of studies.hard_cases and gives its Outcome. A
+measure that raises ValueError, or a run that blows up, makes its row missed with the reason.
 
 `--level quick` runs the coarse rows (a few minutes; CI runs it, tests/test_validate.py);
 `--level full` the rows at the docs' resolutions, from which the docs' tables come
@@ -50,14 +51,11 @@ from typing import Any
 import numpy as np
 
 from taichi_sph import __version__
-from taichi_sph.analysis import dambreak, series
-from taichi_sph.analysis import report as run_report
 from taichi_sph.config import scene as scene_mod
 from taichi_sph.errors import EXIT_INTERRUPTED, OutputError, UsageError
 from taichi_sph.io.hdf5 import RunFile, read_run
 from taichi_sph.platform import awake, backend
-from taichi_sph.studies import cases, hard_cases, matrix_results, study, sweep
-from taichi_sph.studies.reference import load_reference, same_aeration
+from taichi_sph.studies import cases, hard_cases
 from taichi_sph.studies.tables import markdown_table
 from taichi_sph.units import PERCENT
 
@@ -182,7 +180,7 @@ class Check:
     unit: str = ""  # the value's unit in the table ("" for a ratio)
 
 
-CHECKS: list[Check] = []  # the registry: the built-in checks (_builtin) first, then any registered later
+CHECKS: list[Check] = []  # the registry: the built-in checks (validate_checks) first, then any registered later
 
 
 _builtin_registered = False
@@ -194,7 +192,8 @@ def registry() -> list[Check]:
     global _builtin_registered
     if not _builtin_registered:
         _builtin_registered = True
-        _builtin()
+        from taichi_sph.studies import validate_checks
+        validate_checks.register_builtin()
     return CHECKS
 
 
@@ -207,253 +206,6 @@ def register(check: Check) -> Check:
         raise ValueError(f"check {check.name!r} ({check.level}) is registered already")
     CHECKS.append(check)
     return check
-
-
-# --------------------------------------------------------------------------- measures
-# Small adapters from a run to the existing analysis; each raises ValueError when it cannot say.
-
-
-def theory(run: RunResult) -> float:
-    """rho0 c0 V (1 + 2V/c0) for the run's scene (series.acoustic_theory)."""
-    s = run.scene
-    return series.acoustic_theory(s.fluid.rho0, s.c0, s.plate.velocity)
-
-
-def study_measure(case: str, name: str) -> Callable[[RunResult], float]:
-    """The study's measure `name` (study.MEASURES[case]) over theory."""
-    def measure(run: RunResult) -> float:
-        values, problems = study.measure(case, run.file.time, run.file.probes, run.scene)
-        if name in problems:
-            raise ValueError(problems[name])
-        return values[name] / theory(run)
-    return measure
-
-
-def front_speed_over_c0(run: RunResult) -> float:
-    """The piston's front speed between its fixed probes z075 and z040 (arrival: half the theory
-    pressure, series.contact_time), over c0; as tests/test_physics.py measures it."""
-    s, t = run.scene, run.file.time
-    height = {p.name: float(p.position[-1]) for p in s.probes}
-    arrival = {n: series.contact_time(t, run.probe(n), 0.5 * theory(run)) for n in study.PISTON_FRONT_PROBES}
-    upper, lower = study.PISTON_FRONT_PROBES
-    return (height[upper] - height[lower]) / (arrival[lower] - arrival[upper]) / s.c0
-
-
-def acoustic(field_name: str) -> Callable[[RunResult], float]:
-    """A field of `taichi-sph report`'s acoustic check (analysis.report.acoustic_report)."""
-    def measure(run: RunResult) -> float:
-        a = run_report.acoustic_report(run.file)
-        if a is None or "error" in a:
-            raise ValueError(a["error"] if a else "no acoustic check for this run")
-        return float(a[field_name])
-    return measure
-
-
-def impulse_spread(*runs: RunResult) -> float:
-    """max / min - 1 of the P2 impulse (the plain integral of the main peak, report's
-    impulse_integral_pa_s) over the runs."""
-    values = []
-    for run in runs:
-        row = next(r for r in run_report.probe_report(run.file) if r["probe"] == study.PLATE_PROBE)
-        if not math.isfinite(row["impulse_integral_pa_s"]):
-            raise ValueError(f"no P2 pulse at c0 = {run.scene.c0:g} m/s")
-        values.append(row["impulse_integral_pa_s"])
-    return max(values) / min(values) - 1
-
-
-def _dam_break(run: RunResult) -> dambreak.DamBreak:
-    d = run_report.dambreak_report(run.file)
-    if d is None:
-        raise ValueError("the run is no dam break")
-    return d
-
-
-def front_worst(aligned: bool) -> Callable[[RunResult], float]:
-    """|Z - Z_MM| / Z_MM at the worst of Martin & Moyce's points within T = 1 ... 3, on their
-    clock (aligned) or the run's (analysis.dambreak.compare_front)."""
-    def measure(run: RunResult) -> float:
-        d = _dam_break(run)
-        worst = (d.aligned if aligned else d.comparison).worst
-        if worst is None:
-            raise ValueError("no Martin & Moyce point inside the window before the front reached the wall")
-        return abs(worst.error)
-    return measure
-
-
-def wall_peak_mbar(probe: str) -> Callable[[RunResult], float]:
-    def measure(run: RunResult) -> float:
-        p = next((w for w in _dam_break(run).probes if w.name == probe), None)
-        if p is None or not math.isfinite(p.peak):
-            raise ValueError(f"no peak at the wall probe {probe}")
-        return p.peak / dambreak.PA_PER_MBAR
-    return measure
-
-
-def lobovsky_band_mbar(sensor: int) -> Between:
-    """The published band of a Lobovsky sensor's peak (reference table), as a goal in mbar."""
-    s = next(s for s in dambreak.load_lobovsky() if s.sensor == sensor)
-    low, high = s.band()
-    return Between(low / dambreak.PA_PER_MBAR, high / dambreak.PA_PER_MBAR)
-
-
-def hard_case_metric(name: str) -> Callable[[hard_cases.Outcome], float]:
-    def measure(outcome: hard_cases.Outcome) -> float:
-        if outcome.status != "complete":
-            raise ValueError(outcome.status)
-        return float(outcome.metrics[name])
-    return measure
-
-
-def matrix_case_report(run: RunResult) -> matrix_results.CaseReport:
-    return matrix_results.case_report(run.file, load_reference())
-
-
-def p2_over_experiment(run: RunResult) -> float:
-    peak = matrix_case_report(run).peak(matrix_results.ACOUSTIC_PROBE)
-    if peak is None or peak.ratio_experiment is None:
-        raise ValueError("no P2 peak or no experiment for this case")
-    return peak.ratio_experiment
-
-
-def p2_peak_bar(run: RunResult) -> float:
-    peak = matrix_case_report(run).peak(matrix_results.ACOUSTIC_PROBE)
-    if peak is None or peak.sim_bar is None:
-        raise ValueError("no P2 peak")
-    return peak.sim_bar
-
-
-def matrix_goals_met(*runs: RunResult) -> float:
-    """How many of matrix-report's accuracy goals (matrix_results.goal_checks) the runs meet."""
-    return float(sum(bool(g.met) for run in runs for g in matrix_results.goal_checks(matrix_case_report(run))))
-
-
-def matrix_goal_count(velocities=sweep.SEED_VELOCITIES, aerations=sweep.SEED_AERATIONS) -> int:
-    """The number of matrix-report goals over the matrix: two per case, three more per pure-water case."""
-    pure = sum(same_aeration(a, 0.0) for a in aerations)
-    return len(velocities) * (2 * len(aerations) + (1 + len(matrix_results.EDGE_PROBES)) * pure)
-
-
-# --------------------------------------------------------------------------- the registry
-
-PRESETS = ("seed", "accurate")
-NO_FRAMES = "output.frame_every=0"  # first and last frame only: the probe series are what is read
-STILL_TANK = "still-tank-2s"
-
-
-def _register_piston(level: str, dx: float, plateau_tolerance: dict[str, float]) -> None:
-    """The study's piston (scene V and c0, study.CaseSpec): plateau = the plate probe's mean over
-    the last three quarters of the run, the fronts' peaks at the fixed probes."""
-    for preset in PRESETS:
-        run = SceneRun("piston2d", (*study.CaseSpec("piston", dx, None, None, None, preset).overrides(), NO_FRAMES))
-        register(Check(f"piston plateau / theory ({preset})", level, (run,), study_measure("piston", "plateau"),
-                       Within(1.0, plateau_tolerance[preset]),
-                       "README, Scenes (p = rho0 c0 V (1 + 2V/c0)); tests/test_physics.py (5 %); "
-                       "docs/accuracy.md, error against wall time (accurate, dx = 0.01: -0.93 %)"))
-        register(Check(f"piston front speed / c0 ({preset})", level, (run,), front_speed_over_c0, Within(1.0, 0.05),
-                       "README, Scenes (front speed c0); tests/test_physics.py (5 %)"))
-        if preset == "accurate":
-            for probe in study.PISTON_FRONT_PROBES:
-                register(Check(f"piston front peak at {probe} / theory (accurate)", level, (run,),
-                               study_measure("piston", f"front {probe}"), AtMost(1.10),
-                               "docs/accuracy.md, goals for the accurate preset (front <= 1.10)"))
-
-
-def _register_plate(level: str, runs: dict[str, SceneRun], goals: dict[str, tuple[Goal, Goal]], claim: str) -> None:
-    for preset, run in runs.items():
-        mean_goal, overshoot_goal = goals[preset]
-        register(Check(f"plate V = 4 pure: acoustic mean / theory at P2 ({preset})", level, (run,),
-                       acoustic("ratio"), mean_goal, claim))
-        register(Check(f"plate V = 4 pure: overshoot at P2 ({preset})", level, (run,), acoustic("overshoot"),
-                       overshoot_goal, claim))
-
-
-def _register_impulse(level: str, dx: float) -> None:
-    runs = tuple(SceneRun("plate2d", ("numerics.preset=accurate", f"resolution.dx={dx!r}", "plate.velocity=4.0",
-                                      "fluid.aeration=0.0", f"fluid.c0={c0!r}", "time.end=0.003", NO_FRAMES))
-                 for c0 in (200.0, 600.0, 1480.0))
-    register(Check("P2 impulse over c0 = 200, 600, 1480 m/s: max / min - 1 (accurate)", level, runs, impulse_spread,
-                   AtMost(0.10), "docs/accuracy.md, centre impulse over c0 within 10 %"))
-
-
-def _register_still_tank(level: str, dx: float, claim: str) -> None:
-    run = HardCaseRun(STILL_TANK, dx)
-    register(Check("still tank 2 s: worst probe / rho0 g (H - z) - 1", level, (run,),
-                   hard_case_metric("worst_pressure_error"), Between(-0.10, 0.10), claim))
-    register(Check("still tank 2 s: surface drift (dx)", level, (run,), hard_case_metric("surface_drift_dx"),
-                   AtMost(0.1), claim))
-    register(Check("still tank 2 s: largest speed / sqrt(g H)", level, (run,),
-                   hard_case_metric("max_speed_over_sqrt_gh"), AtMost(0.005), claim))
-
-
-MARTIN_MOYCE = ("tank.water_length=0.3", "tank.water_depth=0.6", "fluid.c0=50", "time.end=0.45")
-
-
-def _register_front(level: str, dx: float, goals: tuple[Goal, Goal], claim: str) -> None:
-    run = SceneRun("dambreak2d", (*MARTIN_MOYCE, f"resolution.dx={dx!r}"))
-    their, own = goals
-    register(Check("dam-break front on Martin & Moyce's clock: worst relative error of Z", level, (run,),
-                   front_worst(aligned=True), their, claim))
-    register(Check("dam-break front on the run's own clock: worst relative error of Z", level, (run,),
-                   front_worst(aligned=False), own, claim))
-
-
-def _register_matrix(dx: float) -> dict[str, SceneRun]:
-    """The 12-case matrix with each preset; returns the V = 4 pure-water run of each preset."""
-    v4_pure = {}
-    goal_count = matrix_goal_count()
-    reference = load_reference()
-    for preset in PRESETS:
-        runs = []
-        for case in sweep.matrix_cases():
-            run = SceneRun("plate2d", (f"numerics.preset={preset}", f"resolution.dx={dx!r}", *case.overrides()))
-            runs.append(run)
-            pure = same_aeration(case.aeration, 0.0)
-            if pure and case.velocity == 4.0:
-                v4_pure[preset] = run
-            label = f"V = {case.velocity:g}, aeration {case.aeration * PERCENT:g} %, c0 {case.c0:g}"
-            register(Check(f"matrix {label}: P2 peak (bar) ({preset})", "full", (run,), p2_peak_bar, None,
-                           "README, Results at a glance", unit="bar"))
-            experiment = reference.peak(case.aeration, case.velocity, matrix_results.ACOUSTIC_PROBE)
-            if experiment is not None and experiment.experiment_bar is not None:
-                register(Check(f"matrix {label}: P2 peak / experiment ({preset})", "full", (run,),
-                               p2_over_experiment,
-                               Within(1.0, matrix_results.PEAK_TOLERANCE) if pure else None,
-                               "docs/reproduction.md, accuracy goals (pure water: 10 %)"))
-        register(Check(f"matrix: matrix-report goals met, of {goal_count} ({preset})", "full", tuple(runs),
-                       matrix_goals_met, AtLeast(goal_count), "README, Results at a glance (seed 13, accurate 27)"))
-    return v4_pure
-
-
-def _builtin() -> None:
-    # quick: coarse, the tests' tolerances (a few minutes on two cores)
-    _register_piston("quick", 0.04, {"seed": 0.05, "accurate": 0.05})
-    seed_plate = SceneRun("plate2d", (*study.CaseSpec("plate", 0.04, None, None, None, "seed").overrides(),
-                                      "time.cfl=0.2", NO_FRAMES))  # C = 0.2 at dx = 0.04: tests/test_physics.py
-    accurate_plate = SceneRun("plate2d", (*study.CaseSpec("plate", 0.04, None, None, None, "accurate").overrides(),
-                                          NO_FRAMES))
-    _register_plate("quick", {"seed": seed_plate, "accurate": accurate_plate},
-                    {"seed": (Within(1.0, 0.10), AtMost(1.8)), "accurate": (Within(1.0, 0.07), AtMost(1.10))},
-                    "tests/test_physics.py, tests/test_numerics_presets.py (dx = 0.04)")
-    _register_impulse("quick", 0.04)
-    _register_still_tank("quick", 0.04, "docs/hard-cases.md, still-tank-2s (dx = 0.04)")
-    _register_front("quick", 0.02, (AtMost(0.10), AtMost(0.25)),
-                    "tests/test_dambreak.py (their clock, dx = 0.02: 10 %); docs/dambreak.md (the run's clock, "
-                    "dx = 0.01 and 0.005: worst 17.6 and 20.7 %)")
-    # full: the docs' resolutions and goals
-    _register_piston("full", 0.01, {"seed": 0.05, "accurate": 0.02})
-    v4_pure = _register_matrix(0.01)
-    _register_plate("full", v4_pure,
-                    {"seed": (Within(1.0, matrix_results.MEAN_TOLERANCE_PURE), AtMost(matrix_results.OVERSHOOT_LIMIT)),
-                     "accurate": (Within(1.0, 0.03), AtMost(1.10))},
-                    "docs/reproduction.md (seed: 5 %, 1.2); docs/accuracy.md (accurate: 3 %, 1.10)")
-    _register_impulse("full", 0.02)
-    _register_still_tank("full", None, "docs/hard-cases.md, still-tank-2s")
-    _register_front("full", 0.005, (AtMost(0.05), AtMost(0.05)), "docs/dambreak.md, front within 5 % at dx = 0.005")
-    register(Check("dam break S1 peak (mbar), dx = 0.00125", "full",
-                   (SceneRun("dambreak2d", ("resolution.dx=0.00125", "time.end=0.44")),), wall_peak_mbar("S1"),
-                   lobovsky_band_mbar(1), "docs/dambreak.md, S1 inside Lobovsky's band at dx = 0.00125",
-                   unit="mbar"))
-
 
 
 # --------------------------------------------------------------------------- running
