@@ -1,0 +1,509 @@
+"""`taichi-sph validate`: the analytic and experimental checks the docs claim, re-measured.
+
+Each check is one row: what is measured, its goal, the value, met or missed, and the wall time
+of the runs it reads. The checks are a registry, CHECKS; each entry says which runs it reads
+(`cases`), how a value comes out of them (`measure`) and its goal. The built-in rows and their
+measures, built from the existing analysis, are in studies/validate_checks.py. Adding a row is
+one call:
+
+    from taichi_sph.studies.validate import Check, SceneRun, Within, register
+    from taichi_sph.studies.validate_checks import study_measure
+
+    register(Check(
+        name="piston plateau / theory (accurate, dx = 0.02)",   # the row's label; unique within its level
+        level="full",                                   # "quick" (coarse, CI) or "full" (the docs' resolutions)
+        cases=(SceneRun("piston2d", ("numerics.preset=accurate", "resolution.dx=0.02")),),
+        measure=study_measure("piston", "plateau"),     # measure(*one result per case) -> float
+        goal=Within(1.0, 0.02),                         # or AtMost, AtLeast, Between; None: recorded only
+        claim="docs/accuracy.md, goals for the accurate preset",
+    ))
+
+Runs are shared: two checks naming the same scene and overrides read one run. A SceneRun
+goes through the engine of `taichi-sph run` (io.runner.execute) to an HDF5 file and gives the
+measure a RunResult; a HardCaseRun runs a case of studies.hard_cases and gives its Outcome. A
+measure that raises ValueError, or a run that blows up, makes its row missed with the reason.
+
+`--level quick` runs the coarse rows (a few minutes; CI runs it, tests/test_validate.py);
+`--level full` the rows at the docs' resolutions, from which the docs' tables come
+(`taichi-sph validate --level full --out docs/validation`). Exit status 0 when every goal is
+met, 1 when one is missed, 2 for a usage error.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fnmatch
+import hashlib
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time as clock
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from taichi_sph import __version__
+from taichi_sph.config import scene as scene_mod
+from taichi_sph.errors import EXIT_INTERRUPTED, OutputError, UsageError
+from taichi_sph.io.hdf5 import RunFile, read_run
+from taichi_sph.platform import awake, backend
+from taichi_sph.studies import cases, hard_cases
+from taichi_sph.studies.tables import markdown_table
+from taichi_sph.units import PERCENT
+
+LEVELS = ("quick", "full")
+
+# --------------------------------------------------------------------------- goals
+
+
+@dataclass(frozen=True)
+class Within:
+    """|value - target| <= tolerance * |target|."""
+
+    target: float
+    tolerance: float
+
+    def met(self, value: float) -> bool:
+        return abs(value - self.target) <= self.tolerance * abs(self.target) * (1 + 1e-12)  # 1.05 is within 5 %
+
+    def __str__(self) -> str:
+        return f"within {self.tolerance * PERCENT:g} % of {self.target:.4g}"
+
+
+@dataclass(frozen=True)
+class AtMost:
+    limit: float
+
+    def met(self, value: float) -> bool:
+        return value <= self.limit
+
+    def __str__(self) -> str:
+        return f"at most {self.limit:.4g}"
+
+
+@dataclass(frozen=True)
+class AtLeast:
+    limit: float
+
+    def met(self, value: float) -> bool:
+        return value >= self.limit
+
+    def __str__(self) -> str:
+        return f"at least {self.limit:.4g}"
+
+
+@dataclass(frozen=True)
+class Between:
+    low: float
+    high: float
+
+    def met(self, value: float) -> bool:
+        return self.low <= value <= self.high
+
+    def __str__(self) -> str:
+        return f"between {self.low:.4g} and {self.high:.4g}"
+
+
+Goal = Within | AtMost | AtLeast | Between
+
+
+# --------------------------------------------------------------------------- runs
+
+
+@dataclass(frozen=True)
+class SceneRun(cases.Case):
+    """A shipped scene (or .toml path) with `settings` (KEY=VALUE, as `--set`), run to a file."""
+
+    scene: str
+    settings: tuple[str, ...] = ()
+
+    def overrides(self) -> list[str]:
+        return list(self.settings)
+
+    @property
+    def name(self) -> str:
+        """scene_<hash of the settings>: the run file's stem (the runs table lists the settings)."""
+        digest = hashlib.sha1("\n".join(self.settings).encode()).hexdigest()[:8]
+        return f"{Path(self.scene).stem}_{digest}"
+
+
+@dataclass(frozen=True)
+class HardCaseRun:
+    """A case of studies.hard_cases (its name) at spacing dx (None: its scene's)."""
+
+    case: str
+    dx: float | None = None
+
+    @property
+    def stem(self) -> str:
+        return f"hard_{self.case}" + (f"_dx{self.dx:g}" if self.dx is not None else "")
+
+
+@dataclass
+class RunResult:
+    """A SceneRun once run: its validated Scene, the run file read back, its wall time (s,
+    compilation included) and its status."""
+
+    scene: scene_mod.Scene
+    file: RunFile
+    wall_s: float
+
+    @property
+    def status(self) -> str:
+        return str(self.file.attrs.get("status"))
+
+    def probe(self, name: str) -> np.ndarray:
+        return self.file.probes[name]
+
+
+RunSpec = SceneRun | HardCaseRun
+
+
+@dataclass(frozen=True)
+class Check:
+    """One row of the validation (see the module's docstring)."""
+
+    name: str
+    level: str
+    cases: tuple[RunSpec, ...]
+    measure: Callable[..., float]
+    goal: Goal | None
+    claim: str
+    unit: str = ""  # the value's unit in the table ("" for a ratio)
+
+
+CHECKS: list[Check] = []  # the registry: the built-in checks (validate_checks) first, then any registered later
+
+
+_builtin_registered = False
+
+
+def registry() -> list[Check]:
+    """Every registered check; the built-in ones are registered on first use (they read the
+    reference tables, which importing the command line should not)."""
+    global _builtin_registered
+    if not _builtin_registered:
+        _builtin_registered = True
+        from taichi_sph.studies import validate_checks
+        validate_checks.register_builtin()
+    return CHECKS
+
+
+def register(check: Check) -> Check:
+    """Add a check to the registry; its (name, level) must be new."""
+    registry()
+    if check.level not in LEVELS:
+        raise ValueError(f"check {check.name!r}: level {check.level!r}, expected one of {', '.join(LEVELS)}")
+    if any((c.name, c.level) == (check.name, check.level) for c in CHECKS):
+        raise ValueError(f"check {check.name!r} ({check.level}) is registered already")
+    CHECKS.append(check)
+    return check
+
+
+# --------------------------------------------------------------------------- running
+
+
+@dataclass
+class Row:
+    check: Check
+    value: float = math.nan
+    met: bool | None = None  # None: recorded only (no goal)
+    wall_s: float = 0.0
+    note: str = ""
+
+    @property
+    def result(self) -> str:
+        if self.met is None:
+            return "-" if not self.note else f"not measured ({self.note})"
+        return ("met" if self.met else "missed") + (f" ({self.note})" if self.note else "")
+
+    def as_dict(self) -> dict:
+        c = self.check
+        return dict(check=c.name, level=c.level, goal=None if c.goal is None else str(c.goal), value=self.value,
+                    unit=c.unit, met=self.met, result=self.result, wall_s=self.wall_s, claim=c.claim,
+                    runs=[k.stem for k in c.cases])
+
+
+@dataclass
+class Runner:
+    """Runs the cases the checks read, each once, into `folder`, on the backend already started."""
+
+    folder: Path
+    arch: str = "cpu"
+    fp: int = 32
+    results: dict[str, Any] = field(default_factory=dict)
+    walls: dict[str, float] = field(default_factory=dict)
+    failures: dict[str, str] = field(default_factory=dict)
+    kept: set[str] = field(default_factory=set)  # runs taken from an earlier validate's files in `folder`
+
+    def get(self, case: RunSpec):
+        key = case.stem
+        if key not in self.results and key not in self.failures:
+            start = clock.perf_counter()
+            try:
+                self.results[key] = self._produce(case)
+            except Exception as exc:  # a blow-up or a failed hard case is a result of the row, not a crash
+                from taichi_sph.sph.health import BlowUp
+                if not isinstance(exc, BlowUp):
+                    raise
+                self.failures[key] = str(exc)
+            self.walls[key] = self.results[key].wall_s if key in self.kept else clock.perf_counter() - start
+        if key in self.failures:
+            raise ValueError(f"{key}: {self.failures[key]}")
+        return self.results[key]
+
+    def _produce(self, case: RunSpec):
+        if isinstance(case, HardCaseRun):
+            return hard_cases.CASES[case.case].run(case.dx)
+        from taichi_sph.io.runner import execute
+
+        s = case.load_scene()
+        path = self.folder / f"{case.stem}.h5"
+        kept = self._kept(path, s, case)
+        if kept is not None:
+            self.kept.add(case.stem)
+            return kept
+        start = clock.perf_counter()
+        execute(s, path, arch=self.arch, fp=self.fp, force=True, progress=False, overrides=case.overrides())
+        return RunResult(scene=s, file=read_run(path), wall_s=clock.perf_counter() - start)
+
+    def _kept(self, path: Path, s: scene_mod.Scene, case: SceneRun) -> RunResult | None:
+        """An earlier validate's complete run file at `path` with the same scene text, overrides,
+        backend, precision and package version, or None. Its wall time is the run loop's, as the
+        file records it (compilation not included)."""
+        if not path.is_file():
+            return None
+        try:
+            f = read_run(path)
+        except OutputError:
+            return None
+        a = f.attrs
+        same = (a.get("status") == "complete" and f.scene_text == s.text and a.get("arch") == self.arch
+                and int(a.get("fp", 0)) == self.fp and a.get("version") == __version__
+                and json.loads(a.get("overrides", "[]")) == case.overrides())
+        return RunResult(scene=s, file=f, wall_s=float(a.get("wall_time", math.nan))) if same else None
+
+
+def evaluate(check: Check, runner: Runner) -> Row:
+    row = Row(check)
+    try:
+        results = [runner.get(c) for c in check.cases]
+        row.value = float(check.measure(*results))
+        if not math.isfinite(row.value):
+            raise ValueError("the measure is not finite")
+        row.met = None if check.goal is None else bool(check.goal.met(row.value))
+    except ValueError as exc:
+        row.met, row.note = (False if check.goal is not None else None), str(exc)
+    row.wall_s = sum(runner.walls.get(c.stem, 0.0) for c in check.cases)
+    return row
+
+
+def select(level: str, only: Sequence[str] = ()) -> list[Check]:
+    """The checks of `level` in the registry's order; with `only`, those whose names match one
+    of its patterns (fnmatch), in the order of the patterns (the registry's within one)."""
+    chosen = [c for c in registry() if c.level == level]
+    if not only:
+        return chosen
+    unmatched = [p for p in only if not any(fnmatch.fnmatchcase(c.name, p) for c in chosen)]
+    if unmatched:
+        raise UsageError(f"--only {unmatched[0]}: no {level} check matches; expected a name or pattern of "
+                         f"`taichi-sph validate --list --level {level}`")
+    ordered: list[Check] = []
+    for pattern in only:
+        ordered += [c for c in chosen if fnmatch.fnmatchcase(c.name, pattern) and c not in ordered]
+    return ordered
+
+
+# --------------------------------------------------------------------------- the stamp
+
+
+def _commit() -> str:
+    """`git describe --always --dirty` of the package's checkout, else the package version."""
+    root = Path(__file__).resolve().parents[2]
+    if (root / ".git").exists():
+        try:
+            done = subprocess.run(["git", "-C", str(root), "describe", "--always", "--dirty", "--tags"],
+                                  capture_output=True, text=True, timeout=10)
+            if done.returncode == 0 and done.stdout.strip():
+                return done.stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            pass
+    return f"taichi-sph {__version__}"
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def stamp(level: str, command: str) -> dict:
+    started = backend.current()
+    import taichi as ti
+    return dict(date=datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), commit=_commit(),
+                cpu=_cpu_model(), cores=os.cpu_count(), virtual_machine=awake.on_virtual_machine(),
+                backend=f"{started.arch} ({started.started}), f{started.fp}",
+                taichi=".".join(str(v) for v in ti.__version__),
+                level=level, command=command)
+
+
+# --------------------------------------------------------------------------- output
+
+
+def _value(row: Row) -> str:
+    if not math.isfinite(row.value):
+        return "n/a"
+    return f"{row.value:.4g}" + (f" {row.check.unit}" if row.check.unit else "")
+
+
+def markdown(rows: list[Row], info: dict, runs: list[dict]) -> str:
+    met = sum(r.met is True for r in rows)
+    judged = sum(r.met is not None for r in rows)
+    unfinished = ([f"**Unfinished: {info['rows_done']} of the {info['rows_asked']} rows asked for.**", ""]
+                  if not info.get("finished", True) else [])
+    lines = ["# Validation", "", *unfinished,
+             f"`{info['command']}`: {info['date']}, commit {info['commit']}, {info['cpu']} ({info['cores']} cores"
+             + (", a virtual machine" if info["virtual_machine"] else "") + f"), {info['backend']}, "
+             f"Taichi {info['taichi']}; {info['wall_s']:.0f} s in all. **{met} of {judged} goals met.**", "",
+             "Wall time: the runs a row reads, end to end with compilation (a run shared by rows counts in each).",
+             ""]
+    cells = [(r.check.name.replace("|", "\\|"), "-" if r.check.goal is None else str(r.check.goal), _value(r),
+              r.result, f"{r.wall_s:.1f}", r.check.claim) for r in rows]
+    lines += markdown_table(("check", "goal", "value", "result", "wall (s)", "claimed in"), cells)
+    lines += ["", "## Runs", ""]
+    lines += markdown_table(("run", "scene", "overrides", "wall (s)"),
+                            [(r["run"], r["scene"], f"`{' '.join(r['overrides'])}`" if r["overrides"] else "-",
+                              f"{r['wall_s']:.1f}" + (" (an earlier run's loop, kept)" if r["kept"] else ""))
+                             for r in runs])
+    return "\n".join(lines) + "\n"
+
+
+def _runs_table(checks: list[Check], runner: Runner) -> list[dict]:
+    seen, out = set(), []
+    for c in checks:
+        for k in c.cases:
+            if k.stem in seen:
+                continue
+            seen.add(k.stem)
+            scene, overrides = ((k.scene, list(k.settings)) if isinstance(k, SceneRun)
+                                else (hard_cases.CASES[k.case].scene,
+                                      hard_cases.CASES[k.case].overrides()
+                                      + ([f"resolution.dx={k.dx:g}"] if k.dx is not None else [])))
+            out.append(dict(run=k.stem, scene=str(scene), overrides=overrides, wall_s=runner.walls.get(k.stem, 0.0),
+                            kept=k.stem in runner.kept, failed=runner.failures.get(k.stem)))
+    return out
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def add_parser(subparsers) -> None:
+    q = subparsers.add_parser("validate", help="re-measure every analytic and experimental check the docs claim")
+    q.add_argument("--level", default="quick", help="quick (coarse, minutes) or full (the docs' resolutions)")
+    q.add_argument("--json", action="store_true", help="the rows and the stamp as JSON on stdout")
+    q.add_argument("--out", metavar="DIR", help="write DIR/validation.md and DIR/validation.json")
+    q.add_argument("--runs", metavar="DIR", help="keep the run files in DIR (default: a temporary directory, "
+                                                  "removed at the end); a complete file there from an earlier "
+                                                  "validate of the same scene, overrides, backend and version is "
+                                                  "read instead of rerun (use a fresh DIR after changing the solver)")
+    q.add_argument("--only", nargs="+", metavar="NAME", default=(),
+                   help="only the checks whose names match these (shell patterns, e.g. 'piston*'), in this order")
+    q.add_argument("--list", action="store_true", help="list the level's checks and their goals; run nothing")
+    q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
+    q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
+    awake.add_option(q)
+
+
+def _command(args) -> str:
+    """The command line that gave these rows, for the stamp."""
+    words = ["taichi-sph validate", f"--level {args.level}"]
+    if args.only:
+        words.append("--only " + " ".join(f"'{p}'" for p in args.only))
+    words += [f"--{k} {getattr(args, k)}" for k in ("out", "runs") if getattr(args, k)]
+    words += [f"--arch {args.arch}"] if args.arch != "cpu" else []
+    words += [f"--fp {args.fp}"] if args.fp != "32" else []
+    return " ".join(words)
+
+
+def cmd_validate(args) -> int:
+    if args.level not in LEVELS:
+        raise UsageError(f"--level {args.level}: expected one of {', '.join(LEVELS)}")
+    if args.fp not in ("32", "64"):
+        raise UsageError(f"--fp {args.fp}: expected 32 or 64")
+    if args.arch not in backend.ARCHES:
+        raise UsageError(f"--arch {args.arch}: unknown backend; expected one of {', '.join(backend.ARCHES)}")
+    checks = select(args.level, args.only)
+    if args.list:
+        for c in checks:
+            print(f"{c.name}  [{'recorded' if c.goal is None else c.goal}]  ({c.claim})")
+        return 0
+    out = Path(args.out) if args.out else None
+    if out is not None and out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory")
+    for c in checks:  # every scene validated before anything runs
+        for k in c.cases:
+            k.load_scene() if isinstance(k, SceneRun) else hard_cases.CASES[k.case].load(k.dx)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    start = clock.perf_counter()
+    # stdout is the table or the JSON alone: what Taichi prints as it starts goes to stderr
+    with contextlib.redirect_stdout(sys.stderr), \
+            tempfile.TemporaryDirectory(prefix="taichi-sph-validate-") as scratch:
+        awake.start_backend(args.arch, int(args.fp), args.keep_awake)
+        from taichi_sph.io.runner import Interrupted  # imports Taichi, started just now
+        folder = Path(args.runs) if args.runs else Path(scratch)
+        folder.mkdir(parents=True, exist_ok=True)
+        runner = Runner(folder, args.arch, int(args.fp))
+        rows = []
+
+        started = stamp(args.level, _command(args))  # the commit and the date the rows started from
+
+        def record(finished: bool) -> tuple[dict, list[dict]]:
+            """The stamp and the runs so far; written to --out after every row, so that a long
+            full level that is stopped keeps the rows it made (the stamp says how many)."""
+            info = dict(started, wall_s=clock.perf_counter() - start, rows_done=len(rows), rows_asked=len(checks),
+                        finished=finished)
+            runs = _runs_table([r.check for r in rows], runner)
+            if out is not None:
+                (out / "validation.md").write_text(markdown(rows, info, runs))
+                document = dict(stamp=info, rows=[r.as_dict() for r in rows], runs=runs)
+                (out / "validation.json").write_text(json.dumps(document, indent=1, default=float) + "\n")
+            return info, runs
+
+        for c in checks:
+            try:
+                rows.append(evaluate(c, runner))
+            except (Interrupted, KeyboardInterrupt):  # the engine's SIGINT / SIGTERM, a Ctrl-C in a hard case
+                print(f"validate: interrupted after {len(rows)} of {len(checks)} rows"
+                      + (f"; {out / 'validation.md'} holds them" if out is not None and rows else ""),
+                      file=sys.stderr)
+                return EXIT_INTERRUPTED
+            r = rows[-1]
+            print(f"validate: {c.name}: {_value(r)} [{c.goal if c.goal is not None else 'recorded'}] {r.result} "
+                  f"({r.wall_s:.1f} s)", file=sys.stderr, flush=True)
+            if out is not None:
+                record(finished=False)
+        info, runs = record(finished=True)
+    document = dict(stamp=info, rows=[r.as_dict() for r in rows], runs=runs)
+    if args.json:
+        print(json.dumps(document, indent=1, default=float))
+    else:
+        print(markdown(rows, info, runs), end="")
+    missed = [r for r in rows if r.met is False]
+    if missed:
+        print(f"validate: {len(missed)} of {sum(r.met is not None for r in rows)} goals missed: "
+              + "; ".join(r.check.name for r in missed), file=sys.stderr)
+    return 1 if missed else 0
+
