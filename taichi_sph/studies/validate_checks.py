@@ -247,6 +247,50 @@ def _register_matrix(dx: float) -> dict[str, SceneRun]:
     return v4_pure
 
 
+def gas_piston(field_name: str) -> Callable[[RunResult], float]:
+    """A gas piston's peak (or its time) over the theory's (analysis.report.gas_piston_report)."""
+    def measure(run: RunResult) -> float:
+        g = run_report.gas_piston_report(run.file)
+        if g is None or "error" in g:
+            raise ValueError(f"no gas piston peak ({(g or {}).get('error', 'the run is no gas piston')})")
+        return g[f"peak_{field_name}"] / g[f"theory_{field_name}"]
+    return measure
+
+
+def still_air_tank(run: RunResult) -> float:
+    """hydrostatic2d_air: the mid-depth probe's late mean over rho0 g (H - z) - 1."""
+    s = run.scene
+    late = run.file.time > 0.6 * s.time.end
+    expected = s.fluid.rho0 * s.fluid.gravity * (s.water_surface - s.probes[0].position[-1])
+    return float(run.probe(s.probes[0].name)[late].mean() / expected - 1.0)
+
+
+def _register_gas_piston(level: str, dx: float, impact_numbers: tuple[float, ...], peak: float, time: float,
+                         claim: str) -> None:
+    """The gas piston (scenes/gaspiston2d.toml, K = 1 m, D = 0.3 m) at each impact number S."""
+    for s in impact_numbers:
+        speed = math.sqrt(s * 101325.0 * 0.3 / 1000.0)
+        run = SceneRun("gaspiston2d", (f"resolution.dx={dx}", f"fluid.initial_speed={speed:.6g}", NO_FRAMES))
+        register(Check(f"gas piston S = {s:g}: peak air pressure / theory", level, (run,), gas_piston("pa"),
+                       Within(1.0, peak), claim))
+        register(Check(f"gas piston S = {s:g}: time to the peak / theory", level, (run,), gas_piston("time_s"),
+                       Within(1.0, time), claim))
+
+
+def _register_air(level: str) -> None:
+    """The still tank under air, and the plate through the air against the experiment (no goal
+    met today: docs/air.md)."""
+    if level == "quick":
+        register(Check("still tank under air: mid-depth probe / rho0 g (H - z) - 1", level,
+                       (SceneRun("hydrostatic2d_air", ()),), still_air_tank, Between(-0.05, 0.05),
+                       "tests/test_air.py (measured +2.5 %)"))
+        return
+    for v in sweep.SEED_VELOCITIES:
+        run = SceneRun("plate2d_air", (f"plate.velocity={v:g}", "resolution.dx=0.02", NO_FRAMES))
+        register(Check(f"plate through air V = {v:g} pure, dx = 0.02: P2 peak / experiment", level, (run,),
+                       p2_over_experiment, Within(1.0, 0.30), "docs/air.md (goal +-30 %; measured 1.8-2.1)"))
+
+
 def register_builtin() -> None:
     """The built-in rows, in the order they run; validate.registry() calls it once."""
     # quick: coarse, the tests' tolerances (a few minutes on two cores)
@@ -263,8 +307,12 @@ def register_builtin() -> None:
     _register_front("quick", 0.02, (AtMost(0.10), AtMost(0.25)),
                     "tests/test_dambreak.py (their clock, dx = 0.02: 10 %); docs/dambreak.md (the run's clock, "
                     "dx = 0.01 and 0.005: worst 17.6 and 20.7 %)")
+    _register_gas_piston("quick", 0.02, (1.0,), 0.02, 0.02, "tests/test_air.py (dx = 0.02: -0.38 %, +0.21 %)")
+    _register_air("quick")
     # full: the docs' resolutions and goals
     _register_piston("full", 0.01, {"seed": 0.05, "accurate": 0.02})
+    _register_gas_piston("full", 0.01, (0.5, 1.0, 3.0, 5.0), 0.05, 0.10, "docs/air.md (within 5 % and 10 %)")
+    _register_air("full")
     v4_pure = _register_matrix(0.01)
     _register_plate("full", v4_pure,
                     {"seed": (Within(1.0, matrix_results.MEAN_TOLERANCE_PURE), AtMost(matrix_results.OVERSHOOT_LIMIT)),
