@@ -16,7 +16,7 @@ from taichi_sph.config.tomlcompat import tomllib
 DISTRIBUTION = {"taichi": "taichi", "numpy": "numpy", "h5py": "h5py", "imageio": "imageio",
                 "matplotlib": "matplotlib", "tomli": "tomli", "distributed": "dask", "dask": "dask",
                 "dask_jobqueue": "dask-jobqueue", "PIL": "pillow", "psutil": "psutil", "pytest": "pytest",
-                "hypothesis": "hypothesis"}
+                "hypothesis": "hypothesis", "nbformat": "nbformat", "nbclient": "nbclient"}
 CLUSTER_ONLY = {"distributed", "dask", "dask_jobqueue"}
 
 
