@@ -63,9 +63,11 @@ def test_kernel_inverse_matches_the_numpy_twin(fp):
     rho_field = ti.field(real, len(rho))
     rho_field.from_numpy(rho.astype(np.float32 if fp == 32 else np.float64))
 
+    n = len(rho)
+
     @ti.kernel
     def invert():
-        for i in range(len(rho)):
+        for i in range(n):
             out[i] = water.pressure(rho_field[i])
 
     invert()
