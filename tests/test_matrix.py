@@ -8,6 +8,7 @@ run on a two-case matrix whose first case the scene refuses, so it must go on to
 
 import argparse
 import csv
+import re
 import shutil
 import subprocess
 import sys
@@ -349,3 +350,47 @@ def test_sweep_resumes_an_interrupted_case(runs, tmp_path):
     assert "--resume" in result.log.read_text().splitlines()[0]
     with h5py.File(out, "r") as f:
         assert f.attrs["status"] == "complete"
+
+
+# --------------------------------------------------------------------------- models side by side
+
+
+def relabel(source: Path, out: Path, scale: float, **scene_values: str) -> Path:
+    """A copy of a run file whose scene says another model and whose P2 series is scaled."""
+    shutil.copy(source, out)
+    with h5py.File(out, "r+") as f:
+        for key, value in scene_values.items():
+            f["scene"].attrs[key.replace("__", ".")] = value
+        f["probes/P2"][...] = f["probes/P2"][...] * scale
+    return out
+
+
+def test_the_models_sit_side_by_side_with_their_mean_log_ratio(runs, tmp_path):
+    """One case as three models (the preset, the air): each its own P2 column and ratio, read
+    from its own file, and the mean |ln(P2 / exp.)| of each column."""
+    seed = runs[0]  # V = 4, pure water, c0 = 350
+    accurate = relabel(seed, tmp_path / "b.h5", 0.5, numerics__preset="accurate")
+    air = relabel(seed, tmp_path / "c.h5", 2.0, air__model="particles")
+    report = matrix_report.build_report([air, seed, accurate])
+    assert report.models() == ["seed", "accurate", "air"]
+    text = matrix_report.render_markdown(report)
+    table = text[text.index("## P2 by model"):text.index("## Peak gauge pressure")]
+    header = next(line for line in table.splitlines() if line.startswith("| aeration"))
+    assert "P2, seed (bar) | P2, accurate (bar) | P2, air (bar) | experiment (bar)" in header
+    cells = next(line for line in table.splitlines() if line.startswith("| 0 |")).strip("|").split("|")
+    values = [c.strip() for c in cells]
+    assert values[:3] == ["0", "350", "4"]
+    p2 = float(values[3])
+    assert p2 > 0
+    assert float(values[4]) == pytest.approx(0.5 * p2, abs=0.01) and float(values[5]) == pytest.approx(2 * p2, abs=0.01)
+    experiment = reference_peak(0.0, 4.0, "P2")
+    assert float(values[6]) == experiment
+    ratios = [float(v) for v in values[8:11]]
+    assert ratios == pytest.approx([p2 / experiment, 0.5 * p2 / experiment, 2 * p2 / experiment], abs=0.006)
+    logs = [abs(np.log(r)) for r in (p2 / experiment, 0.5 * p2 / experiment, 2 * p2 / experiment)]
+    assert (f"seed {logs[0]:.2f} (1 cases); accurate {logs[1]:.2f} (1 cases); air {logs[2]:.2f} (1 cases)"
+            in table)
+    # a second seed run of the same case is named, not silently mixed into the column
+    again = relabel(seed, tmp_path / "d.h5", 3.0)
+    text = matrix_report.render_markdown(matrix_report.build_report([seed, again]))
+    assert re.search(r"seed: (run0|d)\.h5 shown; (d|run0)\.h5 also in the set", text)

@@ -73,6 +73,7 @@ __all__ = [
     "same_aeration",
     "case_report",
     "build_report",
+    "p2_side_by_side",
     "render_markdown",
     "write_report",
     "add_parser",
@@ -97,16 +98,88 @@ def _pct(aeration: float) -> str:
 
 def _same_case(a: CaseReport, b: CaseReport) -> bool:
     return (same_velocity(a.velocity, b.velocity) and same_aeration(a.aeration, b.aeration)
-            and math.isclose(a.c0, b.c0))
+            and math.isclose(a.c0, b.c0) and a.model == b.model)
 
 
 def _case_cell(case: CaseReport, report: Report) -> str:
-    """The velocity, with the file name where another run has the same case and the status
-    where the run did not complete."""
+    """The velocity, with the model where the set holds more than one, the file name where
+    another run has the same case and model, and the status where the run did not complete."""
     text = format(case.velocity, "g")
+    if len(report.models()) > 1:
+        text += f" ({case.model})"
     if sum(_same_case(case, other) for other in report.cases) > 1:
         text += f" [{case.path.name}]"
     return text if case.complete else f"{text} ({case.status.split(':')[0]})"
+
+
+def p2_side_by_side(peaks: dict[tuple[float, float, str], float], models: list[str],
+                    reference: ReferenceTables) -> list[str]:
+    """The P2 peak of each model beside the experiment and the seed paper's SPH, one row per
+    (aeration, V) in the seed's matrix order, as a Markdown table. `peaks` maps (aeration,
+    velocity, model) to P2 in bar; a case a model lacks shows '-'. matrix-report builds it from
+    run files, `taichi-sph validate --docs` from validate's rows (the README's table)."""
+    cases: list[tuple[float, float]] = []
+    for a, v, _ in sorted(peaks):
+        if not any(same_aeration(a, b) and same_velocity(v, w) for b, w in cases):
+            cases.append((a, v))
+
+    def value(aeration: float, velocity: float, model: str) -> float | None:
+        return next((bar for (a, v, m), bar in peaks.items()
+                     if m == model and same_aeration(a, aeration) and same_velocity(v, velocity)), None)
+
+    rows, all_ratios = [], []
+    for aeration, velocity in cases:
+        ref = reference.peak(aeration, velocity, ACOUSTIC_PROBE)
+        experiment = None if ref is None else ref.experiment_bar
+        seed_c0 = reference.seed_sound_speed(aeration)
+        sims = [value(aeration, velocity, m) for m in models]
+        ratios = [None if s is None or not experiment else s / experiment for s in sims]
+        all_ratios.append(ratios)
+        rows.append((f"{_pct(aeration)} %" if aeration else "0", _fmt(seed_c0, "g"), format(velocity, "g"),
+                     *(_fmt(s, ".2f") for s in sims), _fmt(experiment, "g"),
+                     _fmt(None if ref is None else ref.seed_sph_bar, "g"), *(_fmt(r, ".2f") for r in ratios)))
+    header = ("aeration", "seed's c0 (m/s)", "V (m/s)", *(f"P2, {m} (bar)" for m in models), "experiment (bar)",
+              "seed paper's SPH (bar)", *(f"{m} / exp." for m in models))
+    logs = {m: [abs(math.log(r)) for r in column if r is not None]
+            for m, column in zip(models, zip(*all_ratios, strict=True), strict=True)} if all_ratios else {}
+    summary = "; ".join(f"{m} {sum(v) / len(v):.2f} ({len(v)} cases)" for m, v in logs.items() if v)
+    return markdown_table(header, rows) + (["", f"Mean \\|ln(P2 / experiment)\\|: {summary}."] if summary else [])
+
+
+def _side_by_side_section(report: Report) -> list[str]:
+    """The side-by-side P2 table over the set's models. A seed or accurate run at another c0 than
+    the seed's for its aeration is left out (it is in the tables below); where one model has
+    several runs of a case, the first (in the Runs order) is shown and the others are named."""
+    models = report.models()
+    peaks: dict[tuple[float, float, str], float] = {}
+    shown: dict[tuple[float, float, str], CaseReport] = {}
+    notes, off_c0 = [], 0
+    for c in report.cases:
+        p = c.peak(ACOUSTIC_PROBE)
+        if p is None or p.sim_bar is None:
+            continue
+        if c.model != "air" and (c.seed_c0 is None or not math.isclose(c.c0, c.seed_c0)):
+            off_c0 += 1
+            continue
+        key = next((k for k in shown if same_aeration(k[0], c.aeration) and same_velocity(k[1], c.velocity)
+                    and k[2] == c.model), (c.aeration, c.velocity, c.model))
+        if key in shown:
+            notes.append(f"- V = {c.velocity:g}, aeration {_pct(c.aeration)} %, {c.model}: {shown[key].path.name} "
+                         f"shown; {c.path.name} also in the set")
+            continue
+        shown[key], peaks[key] = c, p.sim_bar
+    lines = ["## P2 by model", "",
+             f"The {ACOUSTIC_PROBE} peak of each model in the set ({', '.join(models)}: the numerics preset, "
+             "or air where the air is particles of its own) beside the FROTH experiment and the seed paper's "
+             "SPH. The seed and accurate runs use the seed's fitted c0; the air model's water has its own "
+             "(1480 m/s) and its aeration is a bubbly mixture.", ""]
+    if not peaks:
+        return lines + ["No run with a P2 peak at the seed's c0 or with the air.", ""]
+    lines += p2_side_by_side(peaks, [m for m in models if any(k[2] == m for k in peaks)], report.reference)
+    if off_c0:
+        notes.append(f"- {off_c0} run(s) of the seed's or the accurate scheme at another c0 than the seed's: "
+                     "in the tables below, not here")
+    return lines + ([""] + notes if notes else []) + [""]
 
 
 def _runs_section(report: Report) -> list[str]:
@@ -215,7 +288,8 @@ def render_markdown(report: Report) -> str:
     """The report as Markdown: runs, peaks per aeration level, impulses, acoustic check, goals."""
     lines = ["# Flat-plate impact: simulation beside the seed paper", "",
              f"{len(report.cases)} run(s); reference tables from {report.reference.directory}.", ""]
-    lines += _runs_section(report) + _peaks_section(report) + _impulses_section(report)
+    lines += _runs_section(report) + _side_by_side_section(report) + _peaks_section(report)
+    lines += _impulses_section(report)
     lines += _acoustic_section(report) + _goals_section(report)
     return "\n".join(lines)
 
@@ -230,7 +304,7 @@ def _csv_value(value):
 
 
 def _case_columns(c: CaseReport) -> dict:
-    return dict(file=str(c.path), velocity_ms=c.velocity, aeration_pct=round(c.aeration * PERCENT, 6),
+    return dict(file=str(c.path), model=c.model, velocity_ms=c.velocity, aeration_pct=round(c.aeration * PERCENT, 6),
                 c0_ms=c.c0, status=c.status)
 
 

@@ -54,6 +54,9 @@ OVERSHOOT_LIMIT = 1.2
 PEAK_TOLERANCE = 0.10
 EDGE_PROBES = ("P1", "P3")
 
+# The side-by-side columns' order: the seed's scheme, the accurate preset, the air as particles.
+MODEL_ORDER = ("seed", "accurate", "air")
+
 
 # --------------------------------------------------------------------------- the report model
 
@@ -127,6 +130,7 @@ class CaseReport:
     impulses: list[ProbeImpulse] = field(default_factory=list)
     acoustic: series.AcousticCheck | None = None
     acoustic_note: str = ""
+    model: str = "seed"  # model_label: the numerics preset, or "air" where the air is particles
 
     @property
     def path(self) -> Path:
@@ -160,6 +164,11 @@ class Report:
 
     def velocities(self) -> list[float]:
         return sorted({c.velocity for c in self.cases})
+
+    def models(self) -> list[str]:
+        """The models in the set (model_label), in MODEL_ORDER, any other after them."""
+        found = {c.model for c in self.cases}
+        return [m for m in MODEL_ORDER if m in found] + sorted(found - set(MODEL_ORDER))
 
     def goals(self) -> list[GoalCheck]:
         """Every case's accuracy goals (goal_checks), in the order of the cases."""
@@ -294,6 +303,14 @@ def _acoustic(run: RunFile, rho0: float, c0: float, velocity: float,
         return None, str(exc)
 
 
+def model_label(scene_values: dict) -> str:
+    """What a run modelled, for the side-by-side columns: "air" when the air is particles of its
+    own (`[air] model = "particles"`), else the numerics preset ("seed", "accurate", "custom")."""
+    if scene_values.get("air.model", "none") == "particles":
+        return "air"
+    return str(scene_values.get("numerics.preset", "seed"))
+
+
 def case_report(run: RunFile, reference: ReferenceTables,
                 threshold_fraction: float = DEFAULT_THRESHOLD) -> CaseReport:
     """Report one run file, its case taken from the scene values it records."""
@@ -311,7 +328,8 @@ def case_report(run: RunFile, reference: ReferenceTables,
         wall_time=_optional_attr(attrs, "wall_time"), n_fluid=_optional_attr(attrs, "n_fluid", int),
         steps=_optional_attr(attrs, "steps", int),
         peaks=_probe_peaks(run, aeration, velocity, reference),
-        impulses=_probe_impulses(run, aeration, velocity, reference, threshold_fraction))
+        impulses=_probe_impulses(run, aeration, velocity, reference, threshold_fraction),
+        model=model_label(sv))
     case.acoustic, case.acoustic_note = _acoustic(run, rho0, c0, velocity, half_width)
     return case
 

@@ -421,6 +421,11 @@ def add_parser(subparsers) -> None:
     q.add_argument("--only", nargs="+", metavar="NAME", default=(),
                    help="only the checks whose names match these (shell patterns, e.g. 'piston*'), in this order")
     q.add_argument("--list", action="store_true", help="list the level's checks and their goals; run nothing")
+    q.add_argument("--docs", metavar="ROOT",
+                   help="then rewrite the generated blocks (<!-- validate: NAME -->) of ROOT/README.md and "
+                        "ROOT/docs/*.md from the rows (studies/validate_docs.py)")
+    q.add_argument("--from", dest="from_record", metavar="FILE",
+                   help="run nothing: take the rows from FILE (a validation.json) for --docs")
     q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
     q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
     awake.add_option(q)
@@ -431,13 +436,38 @@ def _command(args) -> str:
     words = ["taichi-sph validate", f"--level {args.level}"]
     if args.only:
         words.append("--only " + " ".join(f"'{p}'" for p in args.only))
-    words += [f"--{k} {getattr(args, k)}" for k in ("out", "runs") if getattr(args, k)]
+    words += [f"--{k} {getattr(args, k)}" for k in ("out", "runs", "docs") if getattr(args, k)]
     words += [f"--arch {args.arch}"] if args.arch != "cpu" else []
     words += [f"--fp {args.fp}"] if args.fp != "32" else []
     return " ".join(words)
 
 
+def _write_docs(root: str, document: dict, source: str) -> None:
+    from taichi_sph.studies import validate_docs
+
+    changed = validate_docs.update(root, validate_docs.Record(document, source))
+    print(f"validate: the generated blocks under {root} from {source}: "
+          + (", ".join(str(p) for p in changed) + " rewritten" if changed else "all up to date"), file=sys.stderr)
+
+
+def _docs_from_record(args) -> int:
+    """--from FILE --docs ROOT: the blocks rewritten from a record already made."""
+    if not args.docs:
+        raise UsageError(f"--from {args.from_record}: expected --docs ROOT too (--from only feeds the docs)")
+    path = Path(args.from_record)
+    try:
+        document = json.loads(path.read_text())
+        document["stamp"], document["rows"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise UsageError(f"--from {path}: expected a validation.json written by `taichi-sph validate --out` "
+                         f"({exc})") from None
+    _write_docs(args.docs, document, str(path))
+    return 0
+
+
 def cmd_validate(args) -> int:
+    if args.from_record:
+        return _docs_from_record(args)
     if args.level not in LEVELS:
         raise UsageError(f"--level {args.level}: expected one of {', '.join(LEVELS)}")
     if args.fp not in ("32", "64"):
@@ -449,6 +479,8 @@ def cmd_validate(args) -> int:
         for c in checks:
             print(f"{c.name}  [{'recorded' if c.goal is None else c.goal}]  ({c.claim})")
         return 0
+    if args.docs and not (Path(args.docs) / "README.md").is_file():  # before hours of runs, not after
+        raise UsageError(f"--docs {args.docs}: no README.md there; expected the checkout whose docs to rewrite")
     out = Path(args.out) if args.out else None
     if out is not None and out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a directory")
@@ -497,6 +529,8 @@ def cmd_validate(args) -> int:
                 record(finished=False)
         info, runs = record(finished=True)
     document = dict(stamp=info, rows=[r.as_dict() for r in rows], runs=runs)
+    if args.docs:
+        _write_docs(args.docs, json.loads(json.dumps(document, default=float)), "this run's rows")
     if args.json:
         print(json.dumps(document, indent=1, default=float))
     else:

@@ -220,30 +220,88 @@ def _register_front(level: str, dx: float, goals: tuple[Goal, Goal], claim: str)
                    front_worst(aligned=False), own, claim))
 
 
+def matrix_label(velocity: float, aeration: float, c0: float | None = None) -> str:
+    """The case part of a matrix row's name: 'V = 4, aeration 0.78 %, c0 122' (no c0 for the air)."""
+    text = f"V = {velocity:g}, aeration {aeration * PERCENT:g} %"
+    return text if c0 is None else f"{text}, c0 {c0:g}"
+
+
+def matrix_row(model: str, velocity: float, aeration: float, c0: float | None, what: str) -> str:
+    """A matrix row's name; studies/validate_docs.py finds the rows by it. model: a numerics
+    preset, or "air" (plate2d_air at dx = AIR_MATRIX_DX)."""
+    if model == "air":
+        return f"air matrix {matrix_label(velocity, aeration)}, dx = {AIR_MATRIX_DX:g}: {what} (air)"
+    return f"matrix {matrix_label(velocity, aeration, c0)}: {what} ({model})"
+
+
+def mean_log_ratio_row(model: str) -> str:
+    return f"matrix: mean |ln(P2 / experiment)| over the cases with an experiment ({model})"
+
+
+def acoustic_range_row(model: str, field_name: str, water: str, end: str) -> str:
+    """'matrix, pure water: acoustic mean / theory at P2, lowest (seed)' and the like."""
+    what = {"ratio": "acoustic mean / theory at P2", "overshoot": "overshoot at P2"}[field_name]
+    return f"matrix, {water}: {what}, {end} ({model})"
+
+
+def mean_log_ratio(*runs: RunResult) -> float:
+    """Mean over the runs of |ln(P2 peak / experiment)|, the runs without an experiment left out."""
+    logs = []
+    for run in runs:
+        peak = matrix_case_report(run).peak(matrix_results.ACOUSTIC_PROBE)
+        if peak is not None and peak.ratio_experiment is not None:
+            logs.append(abs(math.log(peak.ratio_experiment)))
+    if not logs:
+        raise ValueError("no case with an experiment")
+    return sum(logs) / len(logs)
+
+
+def acoustic_extreme(field_name: str, pick: Callable) -> Callable[..., float]:
+    """min or max over the runs of a field of the acoustic check (acoustic)."""
+    def measure(*runs: RunResult) -> float:
+        return float(pick(acoustic(field_name)(run) for run in runs))
+    return measure
+
+
+def _register_experiment_rows(model: str, cases: list, runs: list[SceneRun], pure_goal: Goal | None,
+                              claim: str) -> None:
+    """Each case's P2 peak (bar, recorded) and P2 / experiment (pure water against pure_goal,
+    aerated recorded), then the mean |ln| over the cases."""
+    reference = load_reference()
+    for case, run in zip(cases, runs, strict=True):
+        c0 = None if model == "air" else case.c0
+        register(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 peak (bar)"), "full", (run,),
+                       p2_peak_bar, None, "README, Results at a glance", unit="bar"))
+        experiment = reference.peak(case.aeration, case.velocity, matrix_results.ACOUSTIC_PROBE)
+        if experiment is not None and experiment.experiment_bar is not None:
+            pure = same_aeration(case.aeration, 0.0)
+            register(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 peak / experiment"), "full",
+                           (run,), p2_over_experiment, pure_goal if pure else None, claim))
+    register(Check(mean_log_ratio_row(model), "full", tuple(runs), mean_log_ratio,
+                   AtMost(MEAN_LOG_GOAL) if model == "air" else None,
+                   "README, Results at a glance" + ("; docs/air.md (goal 0.15)" if model == "air" else "")))
+
+
 def _register_matrix(dx: float) -> dict[str, SceneRun]:
     """The 12-case matrix with each preset; returns the V = 4 pure-water run of each preset."""
     v4_pure = {}
     goal_count = matrix_goal_count()
-    reference = load_reference()
+    cases = sweep.matrix_cases()
     for preset in PRESETS:
-        runs = []
-        for case in sweep.matrix_cases():
-            run = SceneRun("plate2d", (f"numerics.preset={preset}", f"resolution.dx={dx!r}", *case.overrides()))
-            runs.append(run)
-            pure = same_aeration(case.aeration, 0.0)
-            if pure and case.velocity == 4.0:
-                v4_pure[preset] = run
-            label = f"V = {case.velocity:g}, aeration {case.aeration * PERCENT:g} %, c0 {case.c0:g}"
-            register(Check(f"matrix {label}: P2 peak (bar) ({preset})", "full", (run,), p2_peak_bar, None,
-                           "README, Results at a glance", unit="bar"))
-            experiment = reference.peak(case.aeration, case.velocity, matrix_results.ACOUSTIC_PROBE)
-            if experiment is not None and experiment.experiment_bar is not None:
-                register(Check(f"matrix {label}: P2 peak / experiment ({preset})", "full", (run,),
-                               p2_over_experiment,
-                               Within(1.0, matrix_results.PEAK_TOLERANCE) if pure else None,
-                               "docs/reproduction.md, accuracy goals (pure water: 10 %)"))
+        runs = [SceneRun("plate2d", (f"numerics.preset={preset}", f"resolution.dx={dx!r}", *case.overrides()))
+                for case in cases]
+        v4_pure[preset] = next(r for c, r in zip(cases, runs) if c.velocity == 4.0 and same_aeration(c.aeration, 0))
+        _register_experiment_rows(preset, cases, runs, Within(1.0, matrix_results.PEAK_TOLERANCE),
+                                  "docs/reproduction.md, accuracy goals (pure water: 10 %)")
+        for water, chosen in (("pure water", [r for c, r in zip(cases, runs) if same_aeration(c.aeration, 0)]),
+                              ("aerated", [r for c, r in zip(cases, runs) if not same_aeration(c.aeration, 0)])):
+            for field_name in ("ratio", "overshoot"):
+                for end, pick in (("lowest", min), ("highest", max)):
+                    register(Check(acoustic_range_row(preset, field_name, water, end), "full", tuple(chosen),
+                                   acoustic_extreme(field_name, pick), None,
+                                   "README, Results at a glance; docs/reproduction.md, docs/accuracy.md"))
         register(Check(f"matrix: matrix-report goals met, of {goal_count} ({preset})", "full", tuple(runs),
-                       matrix_goals_met, AtLeast(goal_count), "README, Results at a glance (seed 13, accurate 27)"))
+                       matrix_goals_met, AtLeast(goal_count), "README, Results at a glance"))
     return v4_pure
 
 
@@ -277,18 +335,23 @@ def _register_gas_piston(level: str, dx: float, impact_numbers: tuple[float, ...
                        Within(1.0, time), claim))
 
 
+GAS_PISTON_FULL = (0.01, (0.5, 1.0, 3.0, 5.0))  # dx and the impact numbers S of the full level
+AIR_MATRIX_DX = 0.02  # the air model's matrix (docs/air.md): the resolution its runs afford here
+MEAN_LOG_GOAL = 0.15  # mean |ln(P2 / experiment)| over the cases with an experiment, the air model's goal
+
+
 def _register_air(level: str) -> None:
-    """The still tank under air, and the plate through the air against the experiment (no goal
-    met today: docs/air.md)."""
+    """The still tank under air, and the seed's matrix through the air against the experiment
+    (docs/air.md: no goal met today)."""
     if level == "quick":
         register(Check("still tank under air: mid-depth probe / rho0 g (H - z) - 1", level,
                        (SceneRun("hydrostatic2d_air", ()),), still_air_tank, Between(-0.05, 0.05),
                        "tests/test_air.py (measured +2.5 %)"))
         return
-    for v in sweep.SEED_VELOCITIES:
-        run = SceneRun("plate2d_air", (f"plate.velocity={v:g}", "resolution.dx=0.02", NO_FRAMES))
-        register(Check(f"plate through air V = {v:g} pure, dx = 0.02: P2 peak / experiment", level, (run,),
-                       p2_over_experiment, Within(1.0, 0.30), "docs/air.md (goal +-30 %; measured 1.8-2.1)"))
+    cases = sweep.matrix_cases()
+    runs = [SceneRun("plate2d_air", (f"plate.velocity={c.velocity:g}", f"fluid.aeration={c.aeration:g}",
+                                     f"resolution.dx={AIR_MATRIX_DX:g}", NO_FRAMES)) for c in cases]
+    _register_experiment_rows("air", cases, runs, Within(1.0, 0.30), "docs/air.md (goal +-30 %)")
 
 
 def register_builtin() -> None:
@@ -311,7 +374,7 @@ def register_builtin() -> None:
     _register_air("quick")
     # full: the docs' resolutions and goals
     _register_piston("full", 0.01, {"seed": 0.05, "accurate": 0.02})
-    _register_gas_piston("full", 0.01, (0.5, 1.0, 3.0, 5.0), 0.05, 0.10, "docs/air.md (within 5 % and 10 %)")
+    _register_gas_piston("full", *GAS_PISTON_FULL, 0.05, 0.10, "docs/air.md (within 5 % and 10 %)")
     _register_air("full")
     v4_pure = _register_matrix(0.01)
     _register_plate("full", v4_pure,
