@@ -76,6 +76,50 @@ def test_kernel_inverse_matches_the_numpy_twin(fp):
     assert out.to_numpy() == pytest.approx(expected, rel=1e-6 if fp == 64 else 2e-3, abs=1e-3 if fp == 64 else 50.0)
 
 
+def closed_form_sound_speed(gauge, alpha):
+    """sqrt(dP/drho) of Eq. 16.1 by a central difference of its closed form, 0.1 % of P wide."""
+    dp = 1e-3 * (P0 + gauge)
+    rho = lambda p: mixture.density_np(p, *args(alpha))  # noqa: E731
+    return np.sqrt(2 * dp / (rho(gauge + dp) - rho(gauge - dp)))
+
+
+def test_the_local_sound_speed_rises_from_woods_towards_the_liquids():
+    """Eq. 16.3: the table's slope is the closed form's sqrt(dP/drho) (to the table's spacing,
+    0.25 % in P per interval), Wood's at p0, and it rises with the pressure towards 1480 m/s."""
+    alpha = 0.0078
+    gauge = np.array([-5e4, 0.0, 1e5, 1e6, 1e7, 1e8])
+    rho = mixture.density_np(gauge, *args(alpha))
+    c = mixture.sound_speed_np(rho, *args(alpha))
+    assert c == pytest.approx(closed_form_sound_speed(gauge, alpha), rel=3e-3)
+    assert c[1] == pytest.approx(mixture.wood_sound_speed(*args(alpha)), rel=3e-3)
+    assert np.all(np.diff(c) > 0) and 1000.0 < c[-1] < 1480.0 * 1.5
+    # without bubbles it is the liquid's Tait c0 (rho / rho0)^3
+    water = mixture.sound_speed_np(np.array([1000.0, 1010.0]), *args(0.0))
+    assert water == pytest.approx(1480.0 * (np.array([1000.0, 1010.0]) / 1000.0) ** 3, rel=1e-3)
+
+
+@pytest.mark.parametrize("fp", [32, 64])
+def test_kernel_sound_speed_matches_the_numpy_twin(fp):
+    from taichi_sph.platform import backend
+    backend.init("cpu", fp)
+    real = ti.f32 if fp == 32 else ti.f64
+    water = mixture.BubblyWater(*args(0.016), real)
+    rho = mixture.density_np(np.array([-9e4, 0.0, 2e5, 3e6, 5e7]), *args(0.016))
+    rho_field = ti.field(real, len(rho))
+    rho_field.from_numpy(rho.astype(np.float32 if fp == 32 else np.float64))
+    out = ti.field(real, len(rho))
+    n = len(rho)
+
+    @ti.kernel
+    def speeds():
+        for i in range(n):
+            out[i] = water.sound_speed(rho_field[i])
+
+    speeds()
+    expected = mixture.sound_speed_np(rho_field.to_numpy().astype(float), *args(0.016))
+    assert out.to_numpy() == pytest.approx(expected, rel=1e-6 if fp == 64 else 2e-2)
+
+
 def test_bubbly_scene_keys_are_checked():
     s = scene.load(SCENES / "plate2d_air.toml", ["fluid.aeration=0.0078"])
     assert eos.is_bubbly(s)

@@ -38,7 +38,7 @@ def test_the_shipped_blocks_are_what_the_shipped_record_renders():
             f"{path.relative_to(ROOT)}: a generated block differs from {RECORD.relative_to(ROOT)}'s; run "
             "`taichi-sph validate --from docs/validation/validation.json --docs .`")
     assert {("README.md", name) for name in README_BLOCKS} <= found
-    assert ("dambreak.md", "dam-break") in found
+    assert {("dambreak.md", "dam-break"), ("air.md", "air-matrix")} <= found
 
 
 def made_up_record(value=lambda name: 1.0 + len(name) % 7 / 10) -> dict:

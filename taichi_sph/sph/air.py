@@ -154,6 +154,15 @@ class TwoPhaseFluid(FluidModel):
         return c
 
     @ti.func
+    def wall_sound_speed(self, phase, rho):
+        """The c of a Riemann wall's impedance rho c (Eq. 10.4): the air's, or the water's at rho
+        (c0, or the bubbly mixture's local one, Eq. 16.3)."""
+        c = self.air_c
+        if phase == WATER:
+            c = self.water_sound_speed(rho)
+        return c
+
+    @ti.func
     def impedance(self, phase):
         """The phase's reference impedance Z = rho0 c (Eq. 15.4)."""
         z = self.air_rho0 * self.air_c
@@ -244,10 +253,11 @@ class TwoPhaseFluid(FluidModel):
                         p += rho * (wall_accel - self.gravity) * dz  # Eq. 8.4
                 if ti.static(self.riemann_plate):
                     if tag >= PLATE_GHOST and not self.dry_on_plate(i):
-                        p = self.riemann_ghost_pressure(i, s, rho, p, self.mirror_plate, self.sound_speed(phase))
+                        p = self.riemann_ghost_pressure(i, s, rho, p, self.mirror_plate,
+                                                        self.wall_sound_speed(phase, rho))
                 if ti.static(self.riemann_tank):
                     if tag == TANK_GHOST:
-                        p = self.riemann_ghost_pressure(i, s, rho, p, True, self.sound_speed(phase))
+                        p = self.riemann_ghost_pressure(i, s, rho, p, True, self.wall_sound_speed(phase, rho))
                 self.phase_s[k] = phase
                 self.p.density_s[k] = rho
                 self.p.inv_density_s[k] = 1.0 / rho

@@ -136,6 +136,17 @@ class FluidModel:
             p = eos.pressure(rho, self.rho0, b, b_over_rho0, self.gamma)
         return p
 
+    @ti.func
+    def water_sound_speed(self, rho):
+        """The water's sound speed for a Riemann wall's impedance rho c (Eq. 10.4): c0, or the
+        bubbly mixture's local sqrt(dP/drho) at rho (Eq. 16.3)."""
+        c = 0.0
+        if ti.static(self.bubbly):
+            c = self.mixture.sound_speed(rho)
+        else:
+            c = self.acoustic.c0[None]
+        return c
+
     # the integrators' hooks (per phase in air.TwoPhaseFluid)
     @ti.func
     def sound_speed_bound(self):
@@ -214,10 +225,10 @@ class FluidModel:
                         p += rho * (wall_accel - self.gravity) * dz  # Eq. 8.4
                 if ti.static(self.riemann_plate):
                     if tag >= PLATE_GHOST:
-                        p = self.riemann_ghost_pressure(i, s, rho, p, self.mirror_plate, self.acoustic.c0[None])
+                        p = self.riemann_ghost_pressure(i, s, rho, p, self.mirror_plate, self.water_sound_speed(rho))
                 if ti.static(self.riemann_tank):
                     if tag == TANK_GHOST:  # the tank's ghosts always carry the mirror
-                        p = self.riemann_ghost_pressure(i, s, rho, p, True, self.acoustic.c0[None])
+                        p = self.riemann_ghost_pressure(i, s, rho, p, True, self.water_sound_speed(rho))
                 self.p.density_s[k] = rho
                 self.p.inv_density_s[k] = 1.0 / rho
                 self.p.pressure_s[k] = p

@@ -14,7 +14,8 @@ the kernels need the inverse, read from a table of Eq. 16.1 on a logarithmic gri
 search, then linear interpolation in rho: a relative error below 1e-5 in P). At alpha0 = 0 the
 mixture is Tait's water. Its sound speed at p0 is Wood's, 1 / (rho c^2) = (1 - alpha) / (rho_l
 c_l^2) + alpha / (k p0) (about Brennen's 114 m/s at 0.78 %), rising towards the liquid's as the
-bubbles close.
+bubbles close. Its local sound speed, c(rho) = sqrt(dP/drho) along Eq. 16.1 (Eq. 16.3), is what a
+Riemann wall (§10.4) uses for the mixture's impedance rho c.
 """
 
 import math
@@ -63,6 +64,14 @@ def pressure_np(rho, alpha0: float, rho_l0: float, c0: float, rho_g0: float, p0:
     return np.interp(np.asarray(rho, dtype=float), density, gauge)
 
 
+def sound_speed_np(rho, alpha0: float, rho_l0: float, c0: float, rho_g0: float, p0: float, k: float):
+    """numpy twin of BubblyWater.sound_speed: sqrt(dP/drho) of the table's interval holding rho
+    (Eq. 16.3)."""
+    density, gauge = table_np(alpha0, rho_l0, c0, rho_g0, p0, k)
+    lo = np.clip(np.searchsorted(density, np.asarray(rho, dtype=float), side="right") - 1, 0, TABLE_SIZE - 2)
+    return np.sqrt((gauge[lo + 1] - gauge[lo]) / (density[lo + 1] - density[lo]))
+
+
 def wood_sound_speed(alpha0: float, rho_l0: float, c0: float, rho_g0: float, p0: float, k: float) -> float:
     """The mixture's sound speed at p0 (Wood's equation)."""
     rho = reference_density(alpha0, rho_l0, rho_g0)
@@ -83,22 +92,39 @@ class BubblyWater:
         self.gauge.from_numpy(gauge.astype(np_real))
 
     @ti.func
+    def interval(self, rho):
+        """lo with density[lo] <= rho < density[lo + 1], by bisection (rho inside the table)."""
+        lo, hi = 0, TABLE_SIZE - 1
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if self.density[mid] <= rho:
+                lo = mid
+            else:
+                hi = mid
+        return lo
+
+    @ti.func
     def pressure(self, rho):
         """Gauge pressure at density rho (Eq. 16.1 inverted): the table's interval by bisection,
         then linear interpolation; clamped at the table's ends."""
-        lo, hi = 0, TABLE_SIZE - 1
         p = 0.0
         if rho <= self.density[0]:
             p = self.gauge[0]
-        elif rho >= self.density[hi]:
-            p = self.gauge[hi]
+        elif rho >= self.density[TABLE_SIZE - 1]:
+            p = self.gauge[TABLE_SIZE - 1]
         else:
-            while hi - lo > 1:  # density[lo] <= rho < density[hi]
-                mid = (lo + hi) // 2
-                if self.density[mid] <= rho:
-                    lo = mid
-                else:
-                    hi = mid
-            w = (rho - self.density[lo]) / (self.density[hi] - self.density[lo])
-            p = self.gauge[lo] + w * (self.gauge[hi] - self.gauge[lo])  # Eq. 16.1 inverted
+            lo = self.interval(rho)
+            w = (rho - self.density[lo]) / (self.density[lo + 1] - self.density[lo])
+            p = self.gauge[lo] + w * (self.gauge[lo + 1] - self.gauge[lo])  # Eq. 16.1 inverted
         return p
+
+    @ti.func
+    def sound_speed(self, rho):
+        """The mixture's local sound speed sqrt(dP/drho) at density rho (Eq. 16.3): the slope of
+        the table's interval holding rho (its end intervals outside it)."""
+        lo = 0
+        if rho >= self.density[TABLE_SIZE - 1]:
+            lo = TABLE_SIZE - 2
+        elif rho > self.density[0]:
+            lo = self.interval(rho)
+        return ti.sqrt((self.gauge[lo + 1] - self.gauge[lo]) / (self.density[lo + 1] - self.density[lo]))

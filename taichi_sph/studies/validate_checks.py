@@ -263,6 +263,27 @@ def acoustic_extreme(field_name: str, pick: Callable) -> Callable[..., float]:
     return measure
 
 
+def p2_rise_time_ms(run: RunResult) -> float:
+    """P2's rise from the start of its main pulse (a tenth of the peak) to the peak, in ms
+    (analysis.series.pulse_impulse, as `taichi-sph report` gives it)."""
+    row = next(r for r in run_report.probe_report(run.file) if r["probe"] == matrix_results.ACOUSTIC_PROBE)
+    if not math.isfinite(row["rise_time"]):
+        raise ValueError("no P2 pulse")
+    return row["rise_time"] * 1e3
+
+
+def edge_over_centre(run: RunResult) -> float:
+    """The larger edge-probe peak (P1, P3) over the centre's (P2), each the impact window's peak."""
+    report = matrix_case_report(run)
+    peaks = [report.peak(n) for n in (matrix_results.ACOUSTIC_PROBE, *matrix_results.EDGE_PROBES)]
+    if any(p is None or p.sim_bar is None for p in peaks):
+        raise ValueError("a plate probe has no peak")
+    return max(p.sim_bar for p in peaks[1:]) / peaks[0].sim_bar
+
+
+SHAPE_MODELS = ("accurate", "air")  # the models whose pulse shape the air's docs compare
+
+
 def _register_experiment_rows(model: str, cases: list, runs: list[SceneRun], pure_goal: Goal | None,
                               claim: str) -> None:
     """Each case's P2 peak (bar, recorded) and P2 / experiment (pure water against pure_goal,
@@ -277,6 +298,12 @@ def _register_experiment_rows(model: str, cases: list, runs: list[SceneRun], pur
             pure = same_aeration(case.aeration, 0.0)
             register(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 peak / experiment"), "full",
                            (run,), p2_over_experiment, pure_goal if pure else None, claim))
+        if model in SHAPE_MODELS:
+            register(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 rise time (ms)"), "full", (run,),
+                           p2_rise_time_ms, None, "docs/air.md, what the air changes", unit="ms"))
+            register(Check(matrix_row(model, case.velocity, case.aeration, c0, "edge / centre peak"), "full", (run,),
+                           edge_over_centre, None, "docs/air.md, what the air changes (the experiment's edges "
+                           "reach the centre in 7 of 8 aerated cases)"))
     register(Check(mean_log_ratio_row(model), "full", tuple(runs), mean_log_ratio,
                    AtMost(MEAN_LOG_GOAL) if model == "air" else None,
                    "README, Results at a glance" + ("; docs/air.md (goal 0.15)" if model == "air" else "")))

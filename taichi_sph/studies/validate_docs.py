@@ -28,6 +28,7 @@ from taichi_sph.studies import sweep
 from taichi_sph.studies.matrix_report import p2_side_by_side
 from taichi_sph.studies.matrix_results import MODEL_ORDER
 from taichi_sph.studies.reference import load_reference
+from taichi_sph.studies.tables import markdown_table
 from taichi_sph.studies.validate_checks import (
     AIR_MATRIX_DX,
     GAS_PISTON_FULL,
@@ -135,6 +136,33 @@ def air(record: Record) -> str:
             f"(`taichi-sph validate --level full`: {record.stamp_text()}).")
 
 
+def air_matrix(record: Record) -> str:
+    """The air model's matrix beside the accurate preset's: P2 against the experiment, P2's rise
+    time, and the larger edge peak over the centre's (the experiment's too)."""
+    reference = load_reference()
+    rows = []
+    for case in sweep.matrix_cases():
+        def row(model: str, what: str, case=case) -> float:
+            c0 = None if model == "air" else case.c0
+            return record.value(matrix_row(model, case.velocity, case.aeration, c0, what))
+        refs = [reference.peak(case.aeration, case.velocity, n) for n in ("P2", "P1", "P3")]
+        exp = [None if r is None else r.experiment_bar for r in refs]
+        exp_edge = max(exp[1:]) / exp[0] if all(e is not None for e in exp) else None
+        air_p2 = row("air", "P2 peak (bar)")
+        rows.append((f"{case.aeration * PERCENT:g} %" if case.aeration else "0", f"{case.velocity:g}",
+                     f"{air_p2:.2f}", "-" if exp[0] is None else f"{exp[0]:g}",
+                     "-" if exp[0] is None else f"{air_p2 / exp[0]:.2f}",
+                     f"{row('accurate', 'P2 rise time (ms)'):.3f} / {row('air', 'P2 rise time (ms)'):.3f}",
+                     f"{row('accurate', 'edge / centre peak'):.2f} / {row('air', 'edge / centre peak'):.2f} / "
+                     + ("-" if exp_edge is None else f"{exp_edge:.2f}")))
+    header = ("aeration", "V (m/s)", "P2, air (bar)", "experiment (bar)", "air / exp.",
+              "P2 rise (ms): accurate / air", "edge / centre peak: accurate / air / experiment")
+    return "\n".join(markdown_table(header, rows) + [
+        "", f"`taichi-sph validate --level full`: {record.stamp_text()}. The air at dx = {AIR_MATRIX_DX:g}, the "
+            "accurate preset (the seed's fitted c0) at dx = 0.01; rise: from a tenth of the peak to the peak; "
+            "edge / centre: the larger of P1 and P3 over P2, each the impact's peak."])
+
+
 def dam_break(record: Record) -> str:
     """The dam break's front on both clocks and S1 against Lobovsky's band."""
     their = record.value("dam-break front on Martin & Moyce's clock: worst relative error of Z")
@@ -152,6 +180,7 @@ BLOCKS: dict[str, Callable[[Record], str]] = {
     "p2-table": p2_table,
     "matrix-goals": matrix_goals,
     "air": air,
+    "air-matrix": air_matrix,
     "dam-break": dam_break,
 }
 
