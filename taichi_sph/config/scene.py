@@ -676,6 +676,23 @@ def _check_air(s: Scene) -> None:
 
 def _check_geometry(s: Scene) -> None:
     """Relations between keys that no single key's range can express."""
+    _check_dimensions(s)
+    _check_water_extent(s)
+    _check_resolution(s)
+    _check_sound_speed(s)
+    if s.plate is not None:
+        _check_plate(s)
+    if s.air is not None:
+        _check_air(s)
+    if s.fluid.mixture == "bubbly":
+        _check_bubbly(s)
+    _check_scheme(s)
+    _check_probes(s)
+    _check_plate_map(s)
+
+
+def _check_dimensions(s: Scene) -> None:
+    """tank.width only in 3D, and the still surface below the tank's top."""
     d = s.dim
     if d == 3 and s.tank.width is None:
         raise SceneError("tank.width: missing; a 3D scene (scene.dim = 3) needs the tank width along y (m)")
@@ -684,12 +701,21 @@ def _check_geometry(s: Scene) -> None:
     if s.water_surface >= s.tank.height:
         raise SceneError(f"tank.water_depth = {s.tank.water_depth!r}: expected below tank.height = {s.tank.height!r}"
                          + (f" less the air layer beneath it (air.layer = {s.air.layer!r})" if s.water_base else ""))
-    _check_water_extent(s)
-    # the water's sizes, each under the key that set it: a dry floor is no constraint on dx
+
+
+def _water_sizes(s: Scene) -> dict[str, float]:
+    """The water's sizes, each under the key that set it: a dry floor is no constraint on dx."""
     given = (s.tank.water_length, s.tank.water_width)
     sizes = {(w if g is not None else t): size
              for w, t, g, size in zip(WATER_SIZE_KEYS, TANK_SIZE_KEYS, given, s.water_extent)}
     sizes["tank.water_depth"] = s.tank.water_depth
+    return sizes
+
+
+def _check_resolution(s: Scene) -> None:
+    """resolution.dx against the water: two kernel supports across its smallest size, and at
+    most MAX_PARTICLES fluid particles."""
+    sizes = _water_sizes(s)
     smallest_key = min(sizes, key=sizes.get)
     smallest = sizes[smallest_key]
     if 4 * s.h > smallest and smallest_key in WATER_SIZE_KEYS:
@@ -709,6 +735,10 @@ def _check_geometry(s: Scene) -> None:
         raise SceneError(f"resolution.dx = {s.resolution.dx!r}: too fine for the tank "
                          f"({', '.join(f'{k} = {v:g} m' for k, v in sizes.items())}); it gives {n_lattice:.3g} "
                          f"fluid particles, expected at most {MAX_PARTICLES} (32-bit particle indices)")
+
+
+def _check_sound_speed(s: Scene) -> None:
+    """A positive, finite sound speed (Brennen's where fluid.c0 names it), and so a positive acoustic time step."""
     try:
         c0 = s.c0
     except ZeroDivisionError:  # Brennen's alpha (rho_l (1 - alpha) + rho_g alpha) underflows to 0
@@ -724,37 +754,41 @@ def _check_geometry(s: Scene) -> None:
     if not 0 < s.acoustic_dt < math.inf:
         raise SceneError(f"fluid.c0 = {c0:g} m/s: the time step time.cfl h / c0 = {s.acoustic_dt:g} s (time.cfl = "
                          f"{s.time.cfl!r}, h = resolution.h_over_dx dx = {s.h:g} m) is not a positive number")
-    if s.plate is not None:
-        p = s.plate
-        if d == 3 and p.depth is None:
-            raise SceneError("plate.depth: missing; a 3D plate (scene.dim = 3) needs its extent along y (m)")
-        if d == 2 and p.depth is not None:
-            raise SceneError(f"plate.depth = {p.depth!r}: only 3D plates have a depth; remove it or set scene.dim = 3")
-        if p.centre is not None and len(p.centre) != d - 1:
-            raise SceneError(f"plate.centre = {list(p.centre)!r}: expected {d - 1} horizontal coordinate(s) "
-                             f"(scene.dim = {d})")
-        half = s.plate_half_size
-        for axis, (c, hs, extent) in enumerate(zip(s.plate_centre, half, s.tank_extent)):
-            if c - hs < -1e-12 or c + hs > extent + 1e-12:
-                name = "xy"[axis]
-                raise SceneError(f"plate.centre = {list(s.plate_centre)!r}: the plate ({PLATE_SIZE_KEYS[axis]} = "
-                                 f"{2 * hs:g} m) spans {name} = [{c - hs:g}, {c + hs:g}] m, outside the tank "
-                                 f"[0, {extent:g}] m ({TANK_SIZE_KEYS[axis]})")
-        _check_water_under_plate(s)
-        top = s.plate_bottom0 + p.thickness
-        if s.plate_bottom0 < 2 * s.h:
-            raise SceneError(f"plate.gap = {p.gap!r}: the plate's bottom face would start {s.plate_bottom0:g} m "
-                             f"above the floor (tank.water_depth + plate.gap); expected at least one kernel support "
-                             f"(2 h = 2 resolution.h_over_dx resolution.dx = {2 * s.h:g} m), "
-                             f"so gap >= {2 * s.h - s.tank.water_depth:g}")
-        if top + 2 * s.h > s.tank.height:
-            raise SceneError(f"plate.gap = {p.gap!r}: the plate top ({top:g} m: tank.water_depth + plate.gap + "
-                             f"plate.thickness) plus the kernel support (2 h = 2 resolution.h_over_dx resolution.dx = "
-                             f"{2 * s.h:g} m) must stay below tank.height = {s.tank.height!r}")
-    if s.air is not None:
-        _check_air(s)
-    if s.fluid.mixture == "bubbly":
-        _check_bubbly(s)
+
+
+def _check_plate(s: Scene) -> None:
+    """The plate: its keys for the scene's dimension, inside the tank, over water, and a kernel
+    support clear of the floor and of the tank's top."""
+    d, p = s.dim, s.plate
+    if d == 3 and p.depth is None:
+        raise SceneError("plate.depth: missing; a 3D plate (scene.dim = 3) needs its extent along y (m)")
+    if d == 2 and p.depth is not None:
+        raise SceneError(f"plate.depth = {p.depth!r}: only 3D plates have a depth; remove it or set scene.dim = 3")
+    if p.centre is not None and len(p.centre) != d - 1:
+        raise SceneError(f"plate.centre = {list(p.centre)!r}: expected {d - 1} horizontal coordinate(s) "
+                         f"(scene.dim = {d})")
+    half = s.plate_half_size
+    for axis, (c, hs, extent) in enumerate(zip(s.plate_centre, half, s.tank_extent)):
+        if c - hs < -1e-12 or c + hs > extent + 1e-12:
+            name = "xy"[axis]
+            raise SceneError(f"plate.centre = {list(s.plate_centre)!r}: the plate ({PLATE_SIZE_KEYS[axis]} = "
+                             f"{2 * hs:g} m) spans {name} = [{c - hs:g}, {c + hs:g}] m, outside the tank "
+                             f"[0, {extent:g}] m ({TANK_SIZE_KEYS[axis]})")
+    _check_water_under_plate(s)
+    top = s.plate_bottom0 + p.thickness
+    if s.plate_bottom0 < 2 * s.h:
+        raise SceneError(f"plate.gap = {p.gap!r}: the plate's bottom face would start {s.plate_bottom0:g} m "
+                         f"above the floor (tank.water_depth + plate.gap); expected at least one kernel support "
+                         f"(2 h = 2 resolution.h_over_dx resolution.dx = {2 * s.h:g} m), "
+                         f"so gap >= {2 * s.h - s.tank.water_depth:g}")
+    if top + 2 * s.h > s.tank.height:
+        raise SceneError(f"plate.gap = {p.gap!r}: the plate top ({top:g} m: tank.water_depth + plate.gap + "
+                         f"plate.thickness) plus the kernel support (2 h = 2 resolution.h_over_dx resolution.dx = "
+                         f"{2 * s.h:g} m) must stay below tank.height = {s.tank.height!r}")
+
+
+def _check_scheme(s: Scene) -> None:
+    """time.scheme = 'verlet' only without velocity-dependent forces."""
     b = s.boundary
     if s.time.scheme == "verlet":
         # the leapfrog in time, u^{n+1} = u^{n-1} + 2 a^n dt, grows a parasitic mode under a force
@@ -768,6 +802,11 @@ def _check_geometry(s: Scene) -> None:
             raise SceneError(f"time.scheme = 'verlet' does not combine with {' and '.join(clashes)}: the Verlet "
                              "leapfrog is unstable under their velocity-dependent forces; use time.scheme = "
                              "'symplectic' (or 'euler')")
+
+
+def _check_probes(s: Scene) -> None:
+    """Each probe: a unique identifier as its name, and its position on the plate's bottom face
+    (on_plate) or inside the tank."""
     names = [pr.name for pr in s.probes]
     for pr in s.probes:
         if names.count(pr.name) > 1:
@@ -775,26 +814,43 @@ def _check_geometry(s: Scene) -> None:
         if not pr.name.isidentifier():
             raise SceneError(f"probes: name {pr.name!r}: expected letters, digits and underscores")
         if pr.on_plate:
-            if s.plate is None:
-                raise SceneError(f"probes.{pr.name}.on_plate = true: the scene has no [plate]")
-            if len(pr.position) != d - 1:
-                raise SceneError(f"probes.{pr.name}.position = {list(pr.position)!r}: expected {d - 1} offset(s) "
-                                 f"from the plate centre along the bottom face (scene.dim = {d})")
-            for axis, (off, hs) in enumerate(zip(pr.position, s.plate_half_size)):
-                if abs(off) > hs + 1e-12:
-                    raise SceneError(f"probes.{pr.name}.position = {list(pr.position)!r}: outside the plate's "
-                                     f"bottom face (half width {hs:g} m, {PLATE_SIZE_KEYS[axis]} / 2)")
+            _check_plate_probe(s, pr)
         else:
-            if len(pr.position) != d:
-                raise SceneError(f"probes.{pr.name}.position = {list(pr.position)!r}: expected {d} coordinates "
-                                 f"(scene.dim = {d})")
-            box = s.tank_extent + (s.tank.height,)
-            keys = TANK_SIZE_KEYS[:d - 1] + ("tank.height",)
-            axes = ("x", "y")[:d - 1] + ("z",)
-            for x, e, k, axis in zip(pr.position, box, keys, axes):
-                if not 0 <= x <= e:
-                    raise SceneError(f"probes.{pr.name}.position = {list(pr.position)!r}: outside the tank "
-                                     f"({axis} = {x:g} m, expected 0 to {k} = {e:g})")
+            _check_tank_probe(s, pr)
+
+
+def _check_plate_probe(s: Scene, pr: Probe) -> None:
+    """A probe on the plate: a plate, and offsets from its centre within its bottom face."""
+    d = s.dim
+    if s.plate is None:
+        raise SceneError(f"probes.{pr.name}.on_plate = true: the scene has no [plate]")
+    if len(pr.position) != d - 1:
+        raise SceneError(f"probes.{pr.name}.position = {list(pr.position)!r}: expected {d - 1} offset(s) "
+                         f"from the plate centre along the bottom face (scene.dim = {d})")
+    for axis, (off, hs) in enumerate(zip(pr.position, s.plate_half_size)):
+        if abs(off) > hs + 1e-12:
+            raise SceneError(f"probes.{pr.name}.position = {list(pr.position)!r}: outside the plate's "
+                             f"bottom face (half width {hs:g} m, {PLATE_SIZE_KEYS[axis]} / 2)")
+
+
+def _check_tank_probe(s: Scene, pr: Probe) -> None:
+    """A fixed probe: dim coordinates, inside the tank."""
+    d = s.dim
+    if len(pr.position) != d:
+        raise SceneError(f"probes.{pr.name}.position = {list(pr.position)!r}: expected {d} coordinates "
+                         f"(scene.dim = {d})")
+    box = s.tank_extent + (s.tank.height,)
+    keys = TANK_SIZE_KEYS[:d - 1] + ("tank.height",)
+    axes = ("x", "y")[:d - 1] + ("z",)
+    for x, e, k, axis in zip(pr.position, box, keys, axes):
+        if not 0 <= x <= e:
+            raise SceneError(f"probes.{pr.name}.position = {list(pr.position)!r}: outside the tank "
+                             f"({axis} = {x:g} m, expected 0 to {k} = {e:g})")
+
+
+def _check_plate_map(s: Scene) -> None:
+    """output.plate_map: a plate, and a count per horizontal axis."""
+    d = s.dim
     if s.output.plate_map:
         if s.plate is None:
             raise SceneError(f"output.plate_map = {list(s.output.plate_map)!r}: the scene has no [plate]")
