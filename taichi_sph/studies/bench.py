@@ -135,7 +135,6 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
 
     from taichi_sph.config import scene as scene_mod
     from taichi_sph.platform import awake, backend
-    from taichi_sph.sph.solver import Simulation
 
     if steps < 1 or warmup < 1:
         raise SceneError(f"--steps {steps} / --warmup {warmup}: expected at least 1 each")
@@ -144,14 +143,66 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
     s = scene_mod.load(resolve_case(case), extra)
     be = backend.current()
 
+    sim, compile_s = _compiled(s, schedule)
+    warm_steps = _warm_up(sim, warmup)
+    plain, yardstick_compile_s = _warm_yardstick(s, warmup) if yardstick else (None, None)
+
+    if profile:
+        ti.profiler.clear_kernel_profiler_info()
+    builds_before = sim.list_builds
+    solver_blocks, plain_blocks = _timed_blocks(sim, plain, steps)
+    wall, fastest = _wall_and_fastest(solver_blocks)
+    cpu_per_step = sum(b[2] for b in solver_blocks) / steps
+    kernel_profile = _profiler_table() if profile else None
+    if plain is not None and not plain.finite():
+        raise RuntimeError("the yardstick's state is no longer finite")
+
+    per_step, output, phased_wall = _split_run(sim, s, steps)
+
+    builds_in_timed_steps = sim.list_builds - builds_before
+    counts = sim.counts()
+    neighbours = sim.mean_neighbours()
+    field_bytes = sim.memory_bytes()
+    return BenchResult(
+        case=s.info.name if Path(case).suffix != ".toml" else str(case), arch=be.arch, arch_started=be.started,
+        fp=be.fp, dx=s.resolution.dx, schedule="striped" if sim.fluid.striped else "full",
+        fluid=counts["fluid"], ghosts=counts["ghosts"],
+        skin_over_dx=s.resolution.skin_over_dx,
+        steps_per_list_build=2 * steps / max(builds_in_timed_steps, 1),
+        mean_neighbours=neighbours, steps=steps, compile_s=compile_s, warmup_steps=warm_steps, wall_s=wall,
+        steps_per_s=steps / wall,
+        particle_steps_per_s=counts["fluid"] * steps / wall, fastest_block_step_s=fastest,
+        fastest_block_particle_steps_per_s=counts["fluid"] / fastest, phase_s={**per_step, "output": output},
+        phase_total_s=sum(per_step.values()) + output, phased_step_s=phased_wall / steps + output,
+        host_peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        device_field_mb=field_bytes / 2 ** 20, device_bytes_per_particle=field_bytes / counts["fluid"],
+        cpus_kept_awake=awake.running(), cpu_s_per_step=cpu_per_step, kernel_profile=kernel_profile,
+        **(_yardstick_fields(counts["fluid"], steps, wall, fastest, cpu_per_step, plain_blocks, yardstick_compile_s)
+           if plain is not None else {}))
+
+
+def _compiled(s, schedule: str | None):
+    """The Simulation of scene `s` after its first (fused) step, and the seconds that took:
+    the compilation."""
+    import taichi as ti
+
+    from taichi_sph.sph.solver import Simulation
+
     start = clock.perf_counter()
     sim = Simulation(s, schedule=schedule)
     sim.step()  # compiles the fused step
     ti.sync()
-    compile_s = clock.perf_counter() - start
-    # Each kernel compiles on its first use, and a step with the Shepard filter is its own
-    # kernel: warm up for `warmup` steps and at least until one fused step and one split
-    # step (the phase kernels) have filtered, so that no compilation falls in the timing.
+    return sim, clock.perf_counter() - start
+
+
+def _warm_up(sim, warmup: int) -> int:
+    """Warm up after the first step; the number of warm-up steps, that one included.
+
+    Each kernel compiles on its first use, and a step with the Shepard filter is its own
+    kernel: warm up for `warmup` steps and at least until one fused step and one split
+    step (the phase kernels) have filtered, so that no compilation falls in the timing."""
+    import taichi as ti
+
     filtered = {"fused": sim.shepard_every <= 0, "split": sim.shepard_every <= 0}
     warm_steps = 1
     while warm_steps < warmup or not filtered["fused"]:
@@ -165,34 +216,44 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
         if filtered["split"]:
             break
     ti.sync()
+    return warm_steps
 
-    plain = None
-    if yardstick:
-        from taichi_sph.studies import yardstick as yardstick_mod
 
-        start = clock.perf_counter()
-        plain = yardstick_mod.for_scene(s)
-        plain.step()  # compiles
-        ti.sync()
-        yardstick_compile_s = clock.perf_counter() - start
-        for _ in range(warmup):
-            plain.step()
+def _warm_yardstick(s, warmup: int):
+    """The yardstick on scene `s`'s lattice after its first step and `warmup` more, and the
+    seconds its first step took (the compilation)."""
+    import taichi as ti
 
-    if profile:
-        ti.profiler.clear_kernel_profiler_info()
-    builds_before = sim.list_builds
-    solver_blocks, plain_blocks = [], []  # (steps, wall seconds, CPU seconds) of each timed block
+    from taichi_sph.studies import yardstick as yardstick_mod
+
+    start = clock.perf_counter()
+    plain = yardstick_mod.for_scene(s)
+    plain.step()  # compiles
+    ti.sync()
+    compile_s = clock.perf_counter() - start
+    for _ in range(warmup):
+        plain.step()
+    return plain, compile_s
+
+
+def _timed_blocks(sim, plain, steps: int) -> tuple[list, list]:
+    """Time `steps` fused steps in blocks (_blocks), alternating each with a block of the
+    yardstick `plain` where there is one (the solver first in even blocks, the yardstick in odd
+    ones); the (steps, wall seconds, CPU seconds) of each solver block and each yardstick block."""
+    solver_blocks, plain_blocks = [], []
     for block, size in enumerate(_blocks(steps)):
         if plain is not None and block % 2 == 1:
             plain_blocks.append((size, *_timed_block(plain.step, size)))
         solver_blocks.append((size, *_timed_block(lambda: _step(sim), size)))
         if plain is not None and block % 2 == 0:
             plain_blocks.append((size, *_timed_block(plain.step, size)))
-    wall, fastest = _wall_and_fastest(solver_blocks)
-    cpu_per_step = sum(b[2] for b in solver_blocks) / steps
-    kernel_profile = _profiler_table() if profile else None
-    if plain is not None and not plain.finite():
-        raise RuntimeError("the yardstick's state is no longer finite")
+    return solver_blocks, plain_blocks
+
+
+def _split_run(sim, s, steps: int) -> tuple[dict[str, float], float, float]:
+    """`steps` split steps (each pass its own kernel, timed): the seconds per step of each
+    phase, the output's share per step, and the split run's wall seconds."""
+    import taichi as ti
 
     phase = defaultdict(float)
 
@@ -216,27 +277,7 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
     steps_per_frame = max(1.0, s.output.frame_every / dt) if s.output.frame_every > 0 else np.inf
     per_step = {k: v / steps for k, v in phase.items()}
     output = probe_copy / min(steps, sim.probes.chunk) + frame_copy / steps_per_frame
-
-    builds_in_timed_steps = sim.list_builds - builds_before
-    counts = sim.counts()
-    neighbours = sim.mean_neighbours()
-    field_bytes = sim.memory_bytes()
-    return BenchResult(
-        case=s.info.name if Path(case).suffix != ".toml" else str(case), arch=be.arch, arch_started=be.started,
-        fp=be.fp, dx=s.resolution.dx, schedule="striped" if sim.fluid.striped else "full",
-        fluid=counts["fluid"], ghosts=counts["ghosts"],
-        skin_over_dx=s.resolution.skin_over_dx,
-        steps_per_list_build=2 * steps / max(builds_in_timed_steps, 1),
-        mean_neighbours=neighbours, steps=steps, compile_s=compile_s, warmup_steps=warm_steps, wall_s=wall,
-        steps_per_s=steps / wall,
-        particle_steps_per_s=counts["fluid"] * steps / wall, fastest_block_step_s=fastest,
-        fastest_block_particle_steps_per_s=counts["fluid"] / fastest, phase_s={**per_step, "output": output},
-        phase_total_s=sum(per_step.values()) + output, phased_step_s=phased_wall / steps + output,
-        host_peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-        device_field_mb=field_bytes / 2 ** 20, device_bytes_per_particle=field_bytes / counts["fluid"],
-        cpus_kept_awake=awake.running(), cpu_s_per_step=cpu_per_step, kernel_profile=kernel_profile,
-        **(_yardstick_fields(counts["fluid"], steps, wall, fastest, cpu_per_step, plain_blocks, yardstick_compile_s)
-           if plain is not None else {}))
+    return per_step, output, phased_wall
 
 
 def _yardstick_fields(fluid, steps, wall, fastest, cpu_per_step, plain_blocks, compile_s) -> dict:
