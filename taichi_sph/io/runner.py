@@ -171,50 +171,25 @@ def run(scene, out: str | Path, *, force: bool = False, resume: bool = False, pr
     out = Path(out)
     interrupt_at = interrupt_step()
     compile_start = clock.perf_counter()
-    sim = sim or Simulation(scene)
-    if resume:
-        load_checkpoint(sim, out)
-    recorder = Recorder(out, scene, sim, force=force, resume=resume)
-    if not resume:
-        recorder.file.attrs["overrides"] = json.dumps(list(overrides))
+    sim, recorder = _open(scene, out, sim, force=force, resume=resume, overrides=overrides)
     frame_every = scene.output.frame_every
     next_frame = (sim.time + frame_every) if frame_every > 0 else np.inf
     if not resume:
         recorder.write_frame()
     stop = _StopFlag()
-    # Python takes signal handlers only in the main thread; elsewhere (a thread of a caller's
-    # own) the run stops on KeyboardInterrupt alone
-    main_thread = threading.current_thread() is threading.main_thread()
-    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
+    previous = _catch_signals(stop)
     bar = Progress(scene.time.end, progress, name=scene.info.name)
     peaks: dict[str, tuple[float, float]] = {}
     steps_at_start = sim.step_count
     compile_time = 0.0
     loop_start = None
-
-    def flush_probes():
-        times, values = sim.take_probe_rows()
-        recorder.append_probes(times, values)
-        if sim.probes.map_points:
-            recorder.append_plate_maps(*sim.take_plate_maps())
-        for k, name in enumerate(sim.probes.names):
-            if len(times):
-                i = int(np.argmax(values[:, k]))
-                if name not in peaks or values[i, k] > peaks[name][0]:
-                    peaks[name] = (float(values[i, k]), float(times[i]))
-
     try:
         while sim.time < scene.time.end:
             sim.step()
             if loop_start is None:  # the first step compiles the kernels
                 loop_start = clock.perf_counter()
                 compile_time = loop_start - compile_start
-            if sim.probe_rows == sim.probes.chunk:
-                flush_probes()
-            if sim.time >= next_frame:
-                flush_probes()
-                recorder.write_frame()
-                next_frame += frame_every * max(1, np.floor((sim.time - next_frame) / frame_every) + 1)
+            next_frame = _record_step(sim, recorder, peaks, next_frame, frame_every)
             if on_step is not None:
                 on_step(sim)
             bar.update(sim.time, sim.step_count - steps_at_start)
@@ -222,19 +197,16 @@ def run(scene, out: str | Path, *, force: bool = False, resume: bool = False, pr
                 signal.raise_signal(signal.SIGINT)  # the handler has run when this returns
             if stop.signal_name:
                 raise Interrupted(stop.signal_name)
-        flush_probes()
-        if frame_every <= 0 or recorder.frame_count == 0 or \
-                recorder.file["frames"][f"{recorder.frame_count - 1:06d}"].attrs["step"] != sim.step_count:
-            recorder.write_frame()
+        _record_end(sim, recorder, peaks, frame_every)
         status = "complete"
     except BlowUp as exc:
         bar.done()
-        flush_probes()
+        _flush_probes(sim, recorder, peaks)
         recorder.close(f"failed: {exc}", failure_step=exc.step, failure_time=exc.time)
         raise
     except (Interrupted, KeyboardInterrupt) as exc:
         bar.done()
-        flush_probes()
+        _flush_probes(sim, recorder, peaks)
         recorder.write_checkpoint()
         recorder.close("interrupted", interrupted_at=sim.time)
         raise Interrupted(f"{exc}: stopped at t = {sim.time:.6g} s (step {sim.step_count}); "
@@ -244,7 +216,70 @@ def run(scene, out: str | Path, *, force: bool = False, resume: bool = False, pr
             signal.signal(s, handler)
     bar.done()
     wall = (clock.perf_counter() - loop_start) if loop_start is not None else 0.0
-    steps = sim.step_count - steps_at_start
+    return _close_complete(scene, out, sim, recorder, peaks, status, steps=sim.step_count - steps_at_start,
+                           wall=wall, compile_time=compile_time)
+
+
+def _open(scene, out: Path, sim: Simulation | None, *, force: bool, resume: bool,
+          overrides: list[str]) -> tuple[Simulation, Recorder]:
+    """The run's Simulation (`sim`, else a new one of `scene`), its state from the checkpoint
+    in `out` when resuming, and the Recorder of `out`; a new file records the overrides."""
+    sim = sim or Simulation(scene)
+    if resume:
+        load_checkpoint(sim, out)
+    recorder = Recorder(out, scene, sim, force=force, resume=resume)
+    if not resume:
+        recorder.file.attrs["overrides"] = json.dumps(list(overrides))
+    return sim, recorder
+
+
+def _catch_signals(stop: _StopFlag) -> dict:
+    """Make `stop` the handler of SIGINT and SIGTERM; the handlers it replaced, to put back.
+
+    Python takes signal handlers only in the main thread; elsewhere (a thread of a caller's
+    own) the run stops on KeyboardInterrupt alone, and nothing is replaced."""
+    main_thread = threading.current_thread() is threading.main_thread()
+    return {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)} if main_thread else {}
+
+
+def _flush_probes(sim: Simulation, recorder: Recorder, peaks: dict[str, tuple[float, float]]) -> None:
+    """The probe rows (and plate maps) buffered on the device to the file; each probe's peak
+    so far in `peaks` (name -> (Pa, s))."""
+    times, values = sim.take_probe_rows()
+    recorder.append_probes(times, values)
+    if sim.probes.map_points:
+        recorder.append_plate_maps(*sim.take_plate_maps())
+    for k, name in enumerate(sim.probes.names):
+        if len(times):
+            i = int(np.argmax(values[:, k]))
+            if name not in peaks or values[i, k] > peaks[name][0]:
+                peaks[name] = (float(values[i, k]), float(times[i]))
+
+
+def _record_step(sim: Simulation, recorder: Recorder, peaks: dict, next_frame: float, frame_every: float) -> float:
+    """After a step: the probe rows to the file when their buffer is full, and the probes and a
+    frame when sim.time has passed next_frame; the time of the frame after that."""
+    if sim.probe_rows == sim.probes.chunk:
+        _flush_probes(sim, recorder, peaks)
+    if sim.time >= next_frame:
+        _flush_probes(sim, recorder, peaks)
+        recorder.write_frame()
+        next_frame += frame_every * max(1, np.floor((sim.time - next_frame) / frame_every) + 1)
+    return next_frame
+
+
+def _record_end(sim: Simulation, recorder: Recorder, peaks: dict, frame_every: float) -> None:
+    """At the end time: the last probe rows, and a frame of the last step unless the last frame is of it."""
+    _flush_probes(sim, recorder, peaks)
+    if frame_every <= 0 or recorder.frame_count == 0 or \
+            recorder.file["frames"][f"{recorder.frame_count - 1:06d}"].attrs["step"] != sim.step_count:
+        recorder.write_frame()
+
+
+def _close_complete(scene, out: Path, sim: Simulation, recorder: Recorder, peaks: dict, status: str, *,
+                    steps: int, wall: float, compile_time: float) -> Summary:
+    """The summary of a run that reached its end (`steps` steps in `wall` seconds after the
+    first), and the file closed with it."""
     counts = sim.counts()
     summary = Summary(scene=scene.info.name, out=str(out), fluid=counts["fluid"], ghosts=counts["ghosts"],
                       retired=counts["retired"], steps=steps, simulated_time=sim.time, wall_time=wall,
