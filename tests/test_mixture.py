@@ -129,3 +129,18 @@ def test_bubbly_scene_keys_are_checked():
     with pytest.raises(SceneError, match="fluid.c0"):
         scene.load(SCENES / "plate2d_air.toml", ["fluid.aeration=0.01", "fluid.c0=brennen"])
     assert not eos.is_bubbly(scene.load(SCENES / "plate2d.toml", ["fluid.aeration=0.0078", "fluid.c0=122"]))
+
+
+def test_the_piston_shock_into_bubbly_water():
+    """Eq. 16.4 (analysis.bubbly_shock): with a stiff liquid and isothermal bubbles it is the
+    closed form q^2 = K (q + p0), K = rho_m0 V^2 / alpha0; without bubbles it is Tait water's
+    piston, rho0 c0 V (1 + 2V/c0) (Eq. 12.3) to its second-order remainder."""
+    from taichi_sph.analysis.bubbly_shock import shock_pressure
+    for alpha, v in ((0.0078, 4.0), (0.016, 7.0)):
+        stiff = (alpha, 1000.0, 1e7, 1.2, P0, 1.0)
+        k = mixture.reference_density(alpha, 1000.0, 1.2) * v ** 2 / alpha
+        assert shock_pressure(v, *stiff) == pytest.approx((k + np.sqrt(k * k + 4 * k * P0)) / 2, rel=1e-3)
+    assert shock_pressure(4.0, *args(0.0)) == pytest.approx(1000 * 1480 * 4 * (1 + 8 / 1480), rel=1e-4)
+    assert shock_pressure(4.0, *args(0.0078)) < shock_pressure(4.0, *args(0.0)) / 2  # the bubbles' compliance
+    with pytest.raises(ValueError, match="velocity = 0"):
+        shock_pressure(0.0, *args(0.0078))

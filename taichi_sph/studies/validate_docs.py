@@ -23,7 +23,9 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
+from taichi_sph.analysis import bubbly_shock
 from taichi_sph.errors import UsageError
+from taichi_sph.sph import eos
 from taichi_sph.studies import sweep
 from taichi_sph.studies.matrix_report import p2_side_by_side
 from taichi_sph.studies.matrix_results import MODEL_ORDER
@@ -37,7 +39,7 @@ from taichi_sph.studies.validate_checks import (
     matrix_row,
     mean_log_ratio_row,
 )
-from taichi_sph.units import PERCENT
+from taichi_sph.units import PA_PER_BAR, PERCENT
 
 BLOCK = re.compile(r"(<!-- validate: (?P<name>[a-z0-9-]+) -->\n)(?P<body>.*?)(<!-- /validate -->)", re.DOTALL)
 FILES = ("README.md", "docs/*.md")  # where blocks are looked for, under the checkout given to --docs
@@ -150,17 +152,28 @@ def air_matrix(record: Record) -> str:
         exp_edge = max(exp[1:]) / exp[0] if all(e is not None for e in exp) else None
         air_p2 = row("air", "P2 peak (bar)")
         rows.append((f"{case.aeration * PERCENT:g} %" if case.aeration else "0", f"{case.velocity:g}",
-                     f"{air_p2:.2f}", "-" if exp[0] is None else f"{exp[0]:g}",
+                     f"{air_p2:.2f}", f"{piston_shock_bar(case.velocity, case.aeration):.2f}",
+                     "-" if exp[0] is None else f"{exp[0]:g}",
                      "-" if exp[0] is None else f"{air_p2 / exp[0]:.2f}",
                      f"{row('accurate', 'P2 rise time (ms)'):.3f} / {row('air', 'P2 rise time (ms)'):.3f}",
                      f"{row('accurate', 'edge / centre peak'):.2f} / {row('air', 'edge / centre peak'):.2f} / "
                      + ("-" if exp_edge is None else f"{exp_edge:.2f}")))
-    header = ("aeration", "V (m/s)", "P2, air (bar)", "experiment (bar)", "air / exp.",
+    header = ("aeration", "V (m/s)", "P2, air (bar)", "piston shock (bar)", "experiment (bar)", "air / exp.",
               "P2 rise (ms): accurate / air", "edge / centre peak: accurate / air / experiment")
     return "\n".join(markdown_table(header, rows) + [
         "", f"`taichi-sph validate --level full`: {record.stamp_text()}. The air at dx = {AIR_MATRIX_DX:g}, the "
-            "accurate preset (the seed's fitted c0) at dx = 0.01; rise: from a tenth of the peak to the peak; "
-            "edge / centre: the larger of P1 and P3 over P2, each the impact's peak."])
+            "accurate preset (the seed's fitted c0) at dx = 0.01; piston shock: the one-dimensional shock a "
+            "piston at V drives into the scene's water or bubbly mixture (Eq. 16.4, analysis/bubbly_shock.py; "
+            "rho0 c0 V (1 + 2V/c0) in pure water); rise: from a tenth of the peak to the peak; edge / centre: "
+            "the larger of P1 and P3 over P2, each the impact's peak."])
+
+
+def piston_shock_bar(velocity: float, aeration: float) -> float:
+    """Eq. 16.4 for plate2d_air's water at this aeration (its mixture's constants), in bar."""
+    from taichi_sph.studies.validate import SceneRun
+
+    s = SceneRun("plate2d_air", (f"fluid.aeration={aeration:g}",)).load_scene()
+    return bubbly_shock.shock_pressure(velocity, *eos.mixture_args(s)) / PA_PER_BAR
 
 
 def dam_break(record: Record) -> str:
