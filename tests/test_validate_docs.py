@@ -77,12 +77,11 @@ def test_the_ranges_and_counts_come_from_their_rows():
     low = validate_checks.acoustic_range_row("accurate", "overshoot", "aerated", "lowest")
     high = validate_checks.acoustic_range_row("accurate", "overshoot", "aerated", "highest")
     goals = f"matrix: matrix-report goals met, of {validate_checks.matrix_goal_count()} (seed)"
-    values = {low: 1.083, high: 1.123, goals: 13.0, validate_checks.mean_log_ratio_row("air"): 1.876}
+    values = {low: 1.083, high: 1.123, goals: 13.0}
     text = validate_docs.matrix_goals(validate_docs.Record(made_up_record(lambda n: values.get(n, 1.0))))
     assert "The seed preset meets **13** of the 33" in text
     assert "the accurate preset meets **1** of the 33" in text
     assert "overshoot 1.00 pure and 1.08-1.12 aerated." in text
-    assert "air 1.88" in text
 
 
 def test_a_missing_row_is_named():

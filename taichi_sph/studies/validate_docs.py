@@ -37,7 +37,6 @@ from taichi_sph.studies.validate_checks import (
     acoustic_range_row,
     matrix_goal_count,
     matrix_row,
-    mean_log_ratio_row,
 )
 from taichi_sph.units import PA_PER_BAR, PERCENT
 
@@ -112,9 +111,7 @@ def matrix_goals(record: Record) -> str:
                      f"in pure water and {span('ratio', 'aerated', '.3f')} aerated, overshoot "
                      f"{span('overshoot', 'pure water', '.2f')} pure and {span('overshoot', 'aerated', '.2f')} "
                      "aerated")
-    logs = "; ".join(f"{m} {record.value(mean_log_ratio_row(m)):.2f}" for m in MODEL_ORDER)
-    return (f"{parts[0][0].upper()}{parts[0][1:]}; {parts[1]}. The mean |ln(P2 / experiment)| over the 11 cases "
-            f"with an experiment: {logs}.")
+    return f"{parts[0][0].upper()}{parts[0][1:]}; {parts[1]}."
 
 
 def air(record: Record) -> str:
