@@ -373,10 +373,12 @@ def markdown(rows: list[Row], info: dict, runs: list[dict]) -> str:
     judged = sum(r.met is not None for r in rows)
     unfinished = ([f"**Unfinished: {info['rows_done']} of the {info['rows_asked']} rows asked for.**", ""]
                   if not info.get("finished", True) else [])
+    kept = sum(bool(r["kept"]) for r in runs)
+    reused = f" ({kept} of its {len(runs)} runs read from an earlier validate's files, marked below)" if kept else ""
     lines = ["# Validation", "", *unfinished,
              f"`{info['command']}`: {info['date']}, commit {info['commit']}, {info['cpu']} ({info['cores']} cores"
              + (", a virtual machine" if info["virtual_machine"] else "") + f"), {info['backend']}, "
-             f"Taichi {info['taichi']}; {info['wall_s']:.0f} s in all. **{met} of {judged} goals met.**", "",
+             f"Taichi {info['taichi']}; {info['wall_s']:.0f} s in all{reused}. **{met} of {judged} goals met.**", "",
              "Wall time: the runs a row reads, end to end with compilation (a run shared by rows counts in each).",
              ""]
     cells = [(r.check.name.replace("|", "\\|"), "-" if r.check.goal is None else str(r.check.goal), _value(r),
