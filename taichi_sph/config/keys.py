@@ -129,9 +129,11 @@ class Time:
     cfl: float = key(0.2, doc="Courant number C of the time-step limit", gt=0, le=1.0)
     shepard_every: int = key(10, doc="apply the Shepard density filter every N steps (0: never)", ge=0)
     scheme: str = key("euler", doc="time stepping: the seed's 'euler', 'verlet' (Monaghan 1994, neutrally "
-                                   "stable; one Euler step every verlet_euler_every steps) or 'symplectic' (the "
-                                   "predictor-corrector of DualSPHysics, two neighbour sweeps per step)",
-                      choices=("euler", "verlet", "symplectic"))
+                                   "stable; one Euler step every verlet_euler_every steps), 'symplectic' (the "
+                                   "predictor-corrector of DualSPHysics, two neighbour sweeps per step) or "
+                                   "'symplectic1' (the same corrector, its predictor from the previous step's "
+                                   "rates: one sweep per step; needs time.shepard_every = 0)",
+                      choices=("euler", "verlet", "symplectic", "symplectic1"))
     verlet_euler_every: int = key(40, doc="steps between the Verlet scheme's Euler steps, which tie its two "
                                           "interleaved sequences together", ge=1)
 

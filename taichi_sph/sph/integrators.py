@@ -13,10 +13,17 @@ two neighbour sweeps per step, second order and stable to about twice Verlet's t
     predictor:  x^{n+1/2} = x^n + dt/2 u^n,  u^{n+1/2} = u^n + dt/2 a^n,  rho^{n+1/2} = rho^n + dt/2 (d rho/dt)^n
     corrector:  u^{n+1} = u^n + dt a^{n+1/2},  x^{n+1} = x^n + dt (u^n + u^{n+1}) / 2,
                 rho^{n+1} = rho^n (2 - eps) / (2 + eps),  eps = -(d rho/dt)^{n+1/2} dt / rho^{n+1/2}
+
+Lagged symplectic ("symplectic1", Eq. 9.5), one neighbour sweep per step: Eq. 9.4 with the
+predictor's rates taken from the previous step's sweep (at n - 1/2) instead of a sweep at n:
+    predictor:  x^{n+1/2} = x^n + dt/2 u^n,  u^{n+1/2} = u^n + dt/2 a^{n-1/2},
+                rho^{n+1/2} = rho^n + dt/2 (d rho/dt)^{n-1/2}
+    corrector:  Eq. 9.4's, from the one sweep at n + 1/2 (whose rates the next step's predictor uses)
 """
 
 import taichi as ti
 
+from taichi_sph.errors import SceneError
 from taichi_sph.sph.health import (
     DENSITY,
     DT_COLLAPSE,
@@ -71,6 +78,18 @@ def symplectic_correct_np(x, u, rho, rho_half, a_half, drho_half, dt):
     return x + 0.5 * (u + u1) * dt, u1, rho * (2.0 - eps) / (2.0 + eps)
 
 
+@ti.func
+def lagged_predict(x, u, rho, a_lag, drho_lag, half):
+    """(x, u, rho) at n + 1/2 from state n and the previous step's half-step rates a^{n-1/2},
+    (d rho/dt)^{n-1/2}, half = dt / 2 (Eq. 9.5, predictor): x from u^n, as Eq. 9.4's."""
+    return x + half * u, u + half * a_lag, rho + half * drho_lag
+
+
+def lagged_predict_np(x, u, rho, a_lag, drho_lag, half):
+    """numpy twin of `lagged_predict`."""
+    return x + half * u, u + half * a_lag, rho + half * drho_lag
+
+
 def euler_np(x, u, rho, a, drho, dt):
     """numpy twin of `euler`."""
     u1 = u + a * dt
@@ -82,9 +101,20 @@ def verlet_leap_np(u_prev, rho_prev, a, drho, dt):
     return u_prev + 2.0 * dt * a, rho_prev + 2.0 * dt * drho
 
 
+def check_scheme(scene) -> None:
+    """Refuse what the lagged scheme (Eq. 9.5) cannot do, naming the keys: the Shepard filter
+    acts on the gathered state n, which a step of that scheme never gathers."""
+    t = scene.time
+    if t.scheme == "symplectic1" and t.shepard_every > 0:
+        raise SceneError(f"time.scheme = 'symplectic1' does not combine with time.shepard_every = "
+                         f"{t.shepard_every!r}: its one sweep per step is at the half step, where the Shepard "
+                         "filter of state n cannot act; set time.shepard_every = 0 (numerics.preset = 'accurate' "
+                         "does) or use time.scheme = 'symplectic'")
+
+
 @ti.data_oriented
 class TimeStepper:
-    """The time step (Eq. 9.3), each scheme's update of the fluid (Eq. 9.1, 9.2, 9.4) and the
+    """The time step (Eq. 9.3), each scheme's update of the fluid (Eq. 9.1, 9.2, 9.4, 9.5) and the
     health checks of the new state (docs/physics.md §13), on the device inside the step.
 
     It raises a flag in `health` (code, particle, flags raised, a particle retired) for the host
@@ -92,6 +122,7 @@ class TimeStepper:
     each accepted state updates."""
 
     def __init__(self, scene, particles, fluid, boundaries, position_at_build, max_drift2):
+        check_scheme(scene)
         self.particles, self.fluid, self.boundaries = particles, fluid, boundaries
         self.position_at_build, self.max_drift2 = position_at_build, max_drift2
         real, dim, n = particles.real, scene.dim, particles.n_fluid
@@ -102,7 +133,10 @@ class TimeStepper:
         self.health = ti.field(ti.i32, 4)
         self.verlet = scene.time.scheme == "verlet"
         self.symplectic = scene.time.scheme == "symplectic"
-        if self.symplectic:  # state n, kept through the two stages
+        # the lagged scheme (Eq. 9.5): its rates a^{n-1/2}, (d rho/dt)^{n-1/2} stay in the
+        # particles' acceleration and density_rate from one step's sweep to the next's predictor
+        self.lagged = scene.time.scheme == "symplectic1"
+        if self.symplectic or self.lagged:  # state n, kept through the two stages
             self.position_n = ti.Vector.field(dim, real, n)
             self.velocity_n = ti.Vector.field(dim, real, n)
             self.density_n = ti.field(real, n)
@@ -192,6 +226,33 @@ class TimeStepper:
                 self.density_n[i] = p.density[i]
                 x, u, rho = symplectic_predict(p.position[i], p.velocity[i], p.density[i],
                                                p.acceleration[i], p.density_rate[i], half)
+                rho = self.fluid.floor_density(i, rho)
+                p.position[i] = x
+                p.velocity[i] = u
+                p.density[i] = rho
+
+    @ti.func
+    def predict_lagged(self):
+        """The lagged scheme's first stage (Eq. 9.5): dt (Eq. 9.3) from |u^n| and the carried
+        |a^{n-1/2}|, keep state n, advance to n + 1/2 with the carried rates."""
+        p = self.particles
+        for i in range(p.n_fluid):
+            if p.tag[i] == FLUID:
+                u, a = p.velocity[i], p.acceleration[i]
+                speed2, accel2 = u.dot(u), a.dot(a)
+                if speed2 > self.max_speed2[None]:  # read first: few particles raise them
+                    ti.atomic_max(self.max_speed2[None], speed2)
+                if accel2 > self.max_accel2[None]:
+                    ti.atomic_max(self.max_accel2[None], accel2)
+        self.choose_dt()
+        half = 0.5 * self.dt_field[None]
+        for i in range(p.n_fluid):
+            if p.tag[i] == FLUID:
+                self.position_n[i] = p.position[i]
+                self.velocity_n[i] = p.velocity[i]
+                self.density_n[i] = p.density[i]
+                x, u, rho = lagged_predict(p.position[i], p.velocity[i], p.density[i],
+                                           p.acceleration[i], p.density_rate[i], half)
                 rho = self.fluid.floor_density(i, rho)
                 p.position[i] = x
                 p.velocity[i] = u

@@ -71,15 +71,22 @@ STEP_PASSES = ("ghosts", "gather", "shepard", "rates", "probes", "integrate")
 # part (bench: "ghosts2" counts as "ghosts").
 SYMPLECTIC_PASSES = ("ghosts", "gather", "shepard", "rates", "probes", "predict",
                      "ghosts2", "gather2", "rates2", "correct")
+# The lagged symplectic scheme (time.scheme = "symplectic1", Eq. 9.5): one sweep per step, at
+# the half step. "predict1" chooses dt and predicts n + 1/2 with the rates of the previous
+# step's sweep; the probes sample the half step ("probes2"). Its first step after a start or a
+# load without those rates is preceded by PRIME_PASSES, a sweep at state n that supplies them.
+LAGGED_PASSES = ("predict1", "ghosts2", "gather2", "rates2", "probes2", "correct")
+PRIME_PASSES = ("ghosts", "gather", "rates")
 
 
 # every pass, numbered: the kernels take a pass by its number (an int template argument)
-ALL_PASSES = tuple(dict.fromkeys(STEP_PASSES + SYMPLECTIC_PASSES))
+ALL_PASSES = tuple(dict.fromkeys(STEP_PASSES + SYMPLECTIC_PASSES + LAGGED_PASSES))
+PRIME_CODES = tuple(ALL_PASSES.index(name) for name in PRIME_PASSES)
 
 
 def pass_phase(name: str) -> str:
     """The benchmark phase a pass counts in (its name without the stage suffix)."""
-    return {"predict": "integrate", "correct": "integrate"}.get(name, name.rstrip("2"))
+    return {"predict": "integrate", "predict1": "integrate", "correct": "integrate"}.get(name, name.rstrip("2"))
 
 
 @dataclass
@@ -163,7 +170,8 @@ class Simulation:
 
         self.verlet = self.stepper.verlet
         self.symplectic = self.stepper.symplectic
-        self.passes = SYMPLECTIC_PASSES if self.symplectic else STEP_PASSES
+        self.lagged = self.stepper.lagged
+        self.passes = SYMPLECTIC_PASSES if self.symplectic else LAGGED_PASSES if self.lagged else STEP_PASSES
         self.pass_codes = tuple(ALL_PASSES.index(name) for name in self.passes)
         self.verlet_euler_every = scene.time.verlet_euler_every
         self.has_plate = scene.plate is not None
@@ -205,6 +213,9 @@ class Simulation:
         self.time = float(time)
         self.step_count = int(step)
         self.restart_verlet = velocity_prev is None
+        if self.lagged and velocity_prev is not None:  # the carried rates (state(), Eq. 9.5)
+            self.particles.acceleration.from_numpy(np.asarray(velocity_prev, dtype=self.np_real))
+            self.particles.density_rate.from_numpy(np.asarray(density_prev, dtype=self.np_real))
         if self.verlet:
             self.stepper.velocity_prev.from_numpy(np.asarray(velocity if velocity_prev is None else velocity_prev,
                                                      dtype=self.np_real))
@@ -249,6 +260,11 @@ class Simulation:
         if self.verlet and not self.restart_verlet:
             state.update(velocity_prev=self.stepper.velocity_prev.to_numpy(),
                          density_prev=self.stepper.density_prev.to_numpy())
+        if self.lagged and not self.restart_verlet:
+            # the lagged scheme's carried rates a^{n-1/2}, (d rho/dt)^{n-1/2} (Eq. 9.5), under the
+            # checkpoint's names for a scheme's extra per-particle state (io/runner.py reads
+            # velocity_prev and density_prev back): a vector and a scalar per particle
+            state.update(velocity_prev=p.acceleration.to_numpy(), density_prev=p.density_rate.to_numpy())
         if self.lists_valid:
             state.update(position_at_build=self.position_at_build.to_numpy(),
                          bottom_at_build=np.array(self.bottom_at_build))
@@ -333,6 +349,15 @@ class Simulation:
             self.stepper.choose_dt()
             self.stepper.integrate(plate_bottom, plate_speed, euler_step)
             self.write_status(status)
+        if ti.static(ALL_PASSES[code] == "probes2" and self.probes.n_points > 0):  # the half step
+            self.probes.sample(probe_row, self.half_step_bottom(plate_bottom, plate_speed))
+        if ti.static(ALL_PASSES[code] == "predict1"):  # also starts the step's maxima
+            ti.loop_config(serialize=True)  # on the launching thread: no wake-up of the pool
+            for _ in range(1):
+                self.max_speed2[None] = 0.0
+                self.max_accel2[None] = 0.0
+                self.max_drift2[None] = 0.0
+            self.stepper.predict_lagged()
         if ti.static(ALL_PASSES[code] == "predict"):
             self.stepper.choose_dt()
             self.stepper.predict()
@@ -358,6 +383,13 @@ class Simulation:
               probe_row: ti.i32, euler_step: ti.i32, status: ti.types.ndarray(ndim=1)):
         """One pass as its own kernel, for the benchmark's time split."""
         self.step_pass(code, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status)
+
+    @ti.kernel
+    def _prime(self, plate_bottom: float, plate_speed: float, plate_accel: float, probe_row: ti.i32,
+               status: ti.types.ndarray(ndim=1)):
+        """PRIME_PASSES in one kernel: the rates at state n, for the lagged scheme's first predictor."""
+        for code in ti.static(PRIME_CODES):
+            self.step_pass(code, plate_bottom, plate_speed, plate_accel, probe_row, 0, status)
 
     def run_pass(self, name: str) -> None:
         """Run one of STEP_PASSES alone on the current state, with the plate where the
@@ -445,17 +477,20 @@ class Simulation:
         bottom, speed, accel = self.plate_motion(self.time)
         self.ensure_lists(bottom, speed, accel, timer)
         euler_step = int(self.restart_verlet or self.step_count % self.verlet_euler_every == 0)
+        if self.lagged and self.restart_verlet:  # no carried rates: a sweep at state n supplies them
+            self._prime(bottom, speed, accel, self.probe_rows, self._status)
         if timer is None:
             self._step(bottom, speed, accel, self.probe_rows, euler_step, bool(shepard), self._status)
         else:
             self._run_phases(bottom, speed, accel, self.probe_rows, euler_step, shepard, timer)
         self.restart_verlet = False
-        self.probe_times.append(self.time)
-        self.probe_steps.append(self.step_count)
-        self.probe_rows += 1
         read_start = time.perf_counter()
         status = self._status
         dt = float(status[STATUS_DT])
+        # the lagged scheme's probes sample the half step (Eq. 9.5)
+        self.probe_times.append(self.time + 0.5 * dt if self.lagged else self.time)
+        self.probe_steps.append(self.step_count)
+        self.probe_rows += 1
         self.drift = math.sqrt(float(status[STATUS_DRIFT2]))
         if status[STATUS_RETIRED]:
             self.lists_valid = False
