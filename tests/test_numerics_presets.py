@@ -66,10 +66,11 @@ def test_a_bad_preset_is_refused_naming_the_key():
     assert "numerics.preset" in lines[-1] and "'fast'" in lines[-1]
 
 
-def piston_front(dx, velocity):
-    """(front peak / theory at 0.25 m and 0.6 m below the surface, plateau / theory at 0.25 m)."""
+def piston_front(dx, velocity, extra=()):
+    """(front peak / theory at 0.25 m and 0.6 m below the surface, plateau / theory at 0.25 m);
+    `extra` overrides after the preset's (tests/test_symplectic1.py: another time scheme)."""
     s = scene.load("piston2d", [ACCURATE, f"resolution.dx={dx}", f"plate.velocity={velocity}", "tank.height=1.2",
-                                "time.end=0.0095"])
+                                "time.end=0.0095", *extra])
     t, p = run_probes(Simulation(s), s.time.end)
     theory = series.acoustic_theory(s.fluid.rho0, s.c0, velocity)
     names = [pr.name for pr in s.probes]
@@ -103,7 +104,12 @@ def test_accurate_plate_impact_neither_rings_nor_sags(cpu):
 def test_accurate_still_tank_stays_hydrostatic(cpu):
     """1 s of a still tank with the accurate preset (no Shepard filter, no artificial viscosity):
     the probes within 1 % of rho0 g (H - z) over the last 0.3 s and the surface within 0.1 dx."""
-    s = scene.load("hydrostatic2d", [ACCURATE, "time.end=1.0"])
+    check_still_tank()
+
+
+def check_still_tank(extra=()):
+    """The still tank's check above, with `extra` overrides after the preset's."""
+    s = scene.load("hydrostatic2d", [ACCURATE, "time.end=1.0", *extra])
     sim = Simulation(s)
     x0 = sim.frame()["position"]
     surface = x0[:, -1] > s.tank.water_depth - s.resolution.dx

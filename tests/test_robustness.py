@@ -115,12 +115,18 @@ def test_killed_run_leaves_a_readable_file(tmp_path):
         assert f["probes/time"].shape == f["probes/P2"].shape
 
 
-def test_interrupted_run_resumes_bit_for_bit(tmp_path):
-    """SIGINT at step 200 (of about 830), then --resume: the series of an uninterrupted run, to
-    the bit. $TAICHI_SPH_INTERRUPT_AT_STEP makes the run send itself the SIGINT after that
-    step, through the handler a user's Ctrl-C reaches, so the interrupt lands at the same step
-    on any machine, however fast (no race with a signal from outside)."""
-    args = [str(SCENES / "plate2d.toml"), *COARSE, "--set", "time.end=0.012", "--quiet"]
+# the lagged symplectic scheme carries its rates between steps in the checkpoint (physics.md §9.6)
+LAGGED = ["--set", "numerics.preset=accurate", "--set", "time.scheme=symplectic1"]
+
+
+@pytest.mark.parametrize("scheme", [[], LAGGED], ids=["seed", "symplectic1"])
+def test_interrupted_run_resumes_bit_for_bit(tmp_path, scheme):
+    """SIGINT at step 200 (of about 830; 270 with the lagged scheme at C = 0.3), then --resume:
+    the series of an uninterrupted run, to the bit. $TAICHI_SPH_INTERRUPT_AT_STEP makes the run
+    send itself the SIGINT after that step, through the handler a user's Ctrl-C reaches, so the
+    interrupt lands at the same step on any machine, however fast (no race with a signal from
+    outside)."""
+    args = [str(SCENES / "plate2d.toml"), *COARSE, *scheme, "--set", "time.end=0.012", "--quiet"]
     quiet_env = {k: v for k, v in os.environ.items() if k != INTERRUPT_ENV}
     reference = tmp_path / "reference.h5"
     subprocess.run([sys.executable, "-m", "taichi_sph", "run", *args, "--out", str(reference)],
