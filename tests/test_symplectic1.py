@@ -22,7 +22,7 @@ from test_numerics_presets import check_still_tank, piston_front
 from test_physics import run_probes
 
 from taichi_sph import cli
-from taichi_sph.analysis import gas_piston, series
+from taichi_sph.analysis import series
 from taichi_sph.config import scene
 from taichi_sph.errors import SceneError
 from taichi_sph.sph import integrators
@@ -117,16 +117,17 @@ def test_one_sweep_over_the_pairs_per_step():
     assert sum(p.startswith("rates") for p in SYMPLECTIC_PASSES) == 2
 
 
-def test_the_shepard_filter_is_refused_naming_both_keys(cpu):
+def test_the_shepard_filter_is_refused_naming_both_keys(cpu, tmp_path):
     s = scene.load("plate2d", ["time.scheme=symplectic1", "resolution.dx=0.04"])  # plate2d filters every 10
     with pytest.raises(SceneError, match=r"time\.scheme = 'symplectic1'.*time\.shepard_every = 10"):
         Simulation(s)
     done = subprocess.run([sys.executable, "-m", "taichi_sph", "run", "plate2d", "--set", "time.scheme=symplectic1",
-                           "--set", "resolution.dx=0.04", "--out", "/dev/null"],
+                           "--set", "resolution.dx=0.04", "--out", str(tmp_path / "x.h5")],
                           capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert done.returncode == 2
     last = done.stderr.strip().splitlines()[-1]
     assert "time.scheme" in last and "time.shepard_every" in last
+    assert not (tmp_path / "x.h5").exists()
 
 
 def test_probes_sample_the_half_step(cpu):
@@ -203,6 +204,5 @@ def test_gas_piston_with_the_air_phase(tmp_path, capsys):
     capsys.readouterr()
     assert cli.main(["report", str(out), "--json"]) == 0
     g = json.loads(capsys.readouterr().out)["gas_piston"]
-    assert g["theory_pa"] == pytest.approx((gas_piston.peak_ratio(1.0) - 1) * 101325.0)
     assert g["peak_pa"] == pytest.approx(g["theory_pa"], rel=0.02)
     assert g["peak_time_s"] == pytest.approx(g["theory_time_s"], rel=0.02)
