@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import taichi as ti
 from conftest import ROOT
+from test_numerics_combinations import CASES, OPTIONS, overrides, pairwise
 from test_numerics_presets import check_still_tank, piston_front
 from test_physics import run_probes
 
@@ -206,3 +207,29 @@ def test_gas_piston_with_the_air_phase(tmp_path, capsys):
     g = json.loads(capsys.readouterr().out)["gas_piston"]
     assert g["peak_pa"] == pytest.approx(g["theory_pa"], rel=0.02)
     assert g["peak_time_s"] == pytest.approx(g["theory_time_s"], rel=0.02)
+
+
+# every pair of the other numerics options with the lagged scheme, at the C its docs suggest
+# (docs/performance.md, *Fewer sweeps for the accurate scheme*), without the Shepard filter it
+# refuses; the cases and the bound of tests/test_numerics_combinations.py
+OTHER_OPTIONS = {k: v for k, v in OPTIONS.items() if k != "time.scheme"}
+LAGGED_COMBOS = pairwise(OTHER_OPTIONS)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("k", range(len(LAGGED_COMBOS)))
+def test_each_combination_runs_cleanly_with_the_lagged_scheme(cpu, case, k):
+    name, extra = CASES[case]
+    combo = dict(LAGGED_COMBOS[k], **{"time.scheme": "symplectic"})
+    s = scene.load(name, [*extra, *overrides(combo), "time.scheme=symplectic1", "time.cfl=0.4",
+                          "time.shepard_every=0"])
+    t, p = run_probes(Simulation(s), s.time.end)  # a blow-up raises BlowUp and fails the test
+    worst = np.abs(p).max() / series.acoustic_theory(s.fluid.rho0, s.c0, s.plate.velocity)
+    # with no damping term at all (no diffusion, viscosity, dissipation or Riemann wall) the
+    # coarse piston's front rings: measured 2026-12-21 1.479 / 1.505 at C = 0.3 / 0.4, the
+    # two-sweep scheme 1.450 / 1.454, the seed's Euler at C = 0.1 without its filter 1.551
+    undamped = combo["diffusion"] == () and not combo["fluid.artificial_viscosity"] and \
+        not combo["fluid.riemann_dissipation"] and combo["plate"][1] == "copy" and \
+        combo["boundary.tank_ghost_pressure"] == "copy"
+    assert worst < (1.55 if undamped else 1.5), f"{LAGGED_COMBOS[k]}: a probe reached {worst:.2f}x theory"
