@@ -197,7 +197,10 @@ class Simulation:
     def set_state(self, position, velocity, density, tag, time: float, step: int,
                   velocity_prev=None, density_prev=None, position_at_build=None, bottom_at_build=None) -> None:
         """Load a fluid state; the Verlet scheme's state n-1 defaults to state n (its next step
-        is then an Euler step whatever the step number). With the neighbour lists' build state
+        is then an Euler step whatever the step number). For the lagged scheme (Eq. 9.5)
+        velocity_prev and density_prev are its carried rates a^{n-1/2}, (d rho/dt)^{n-1/2}, as
+        state() gives them; without them its next step is primed by a sweep at state n
+        (restart_verlet stands for both schemes' "no earlier state"). With the neighbour lists' build state
         (from `state()`), the lists are rebuilt as they were; without it, at the next step."""
         self._load(position if position_at_build is None else position_at_build, velocity, density, tag)
         if position_at_build is not None:  # the lists as they were built, then the state now
