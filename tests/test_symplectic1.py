@@ -119,9 +119,8 @@ def test_one_sweep_over_the_pairs_per_step():
 
 
 def test_the_shepard_filter_is_refused_naming_both_keys(cpu, tmp_path):
-    s = scene.load("plate2d", ["time.scheme=symplectic1", "resolution.dx=0.04"])  # plate2d filters every 10
     with pytest.raises(SceneError, match=r"time\.scheme = 'symplectic1'.*time\.shepard_every = 10"):
-        Simulation(s)
+        scene.load("plate2d", ["time.scheme=symplectic1", "resolution.dx=0.04"])  # plate2d filters every 10
     done = subprocess.run([sys.executable, "-m", "taichi_sph", "run", "plate2d", "--set", "time.scheme=symplectic1",
                            "--set", "resolution.dx=0.04", "--out", str(tmp_path / "x.h5")],
                           capture_output=True, text=True, cwd=ROOT, timeout=300)

@@ -231,8 +231,17 @@ def _check_plate(s: Scene) -> None:
 
 
 def _check_scheme(s: Scene) -> None:
-    """time.scheme = 'verlet' only without velocity-dependent forces."""
+    """time.scheme = 'verlet' only without velocity-dependent forces; 'symplectic1' without the
+    Shepard filter."""
     b = s.boundary
+    t = s.time
+    if t.scheme == "symplectic1" and t.shepard_every > 0:
+        # the lagged scheme's one sweep per step is at the half step (Eq. 9.5): it never gathers
+        # state n, on which the Shepard filter acts
+        raise SceneError(f"time.scheme = 'symplectic1' does not combine with time.shepard_every = "
+                         f"{t.shepard_every!r}: its one sweep per step is at the half step, where the Shepard "
+                         "filter of state n cannot act; set time.shepard_every = 0 (numerics.preset = 'accurate' "
+                         "does) or use time.scheme = 'symplectic'")
     if s.time.scheme == "verlet":
         # the leapfrog in time, u^{n+1} = u^{n-1} + 2 a^n dt, grows a parasitic mode under a force
         # that damps velocity; these terms are such forces (the coarse piston and plate run into

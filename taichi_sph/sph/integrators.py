@@ -23,7 +23,6 @@ predictor's rates taken from the previous step's sweep (at n - 1/2) instead of a
 
 import taichi as ti
 
-from taichi_sph.errors import SceneError
 from taichi_sph.sph.health import (
     DENSITY,
     DT_COLLAPSE,
@@ -101,17 +100,6 @@ def verlet_leap_np(u_prev, rho_prev, a, drho, dt):
     return u_prev + 2.0 * dt * a, rho_prev + 2.0 * dt * drho
 
 
-def check_scheme(scene) -> None:
-    """Refuse what the lagged scheme (Eq. 9.5) cannot do, naming the keys: the Shepard filter
-    acts on the gathered state n, which a step of that scheme never gathers."""
-    t = scene.time
-    if t.scheme == "symplectic1" and t.shepard_every > 0:
-        raise SceneError(f"time.scheme = 'symplectic1' does not combine with time.shepard_every = "
-                         f"{t.shepard_every!r}: its one sweep per step is at the half step, where the Shepard "
-                         "filter of state n cannot act; set time.shepard_every = 0 (numerics.preset = 'accurate' "
-                         "does) or use time.scheme = 'symplectic'")
-
-
 @ti.data_oriented
 class TimeStepper:
     """The time step (Eq. 9.3), each scheme's update of the fluid (Eq. 9.1, 9.2, 9.4, 9.5) and the
@@ -122,7 +110,6 @@ class TimeStepper:
     each accepted state updates."""
 
     def __init__(self, scene, particles, fluid, boundaries, position_at_build, max_drift2):
-        check_scheme(scene)
         self.particles, self.fluid, self.boundaries = particles, fluid, boundaries
         self.position_at_build, self.max_drift2 = position_at_build, max_drift2
         real, dim, n = particles.real, scene.dim, particles.n_fluid
