@@ -33,7 +33,7 @@ LAGGED = ["numerics.preset=accurate", "time.scheme=symplectic1"]
 COARSE_PLATE = [*LAGGED, "resolution.dx=0.04", "time.end=0.002"]
 
 
-def test_lagged_predictor_ti_func_matches_its_numpy_twin(cpu):
+def test_the_predictor_with_carried_rates_matches_its_numpy_twin(cpu):
     rng = np.random.default_rng(5)
     n = 64
     x, u, a = (rng.normal(size=(n, 2)).astype(np.float32) for _ in range(3))
@@ -47,7 +47,7 @@ def test_lagged_predictor_ti_func_matches_its_numpy_twin(cpu):
                 drho: ti.types.ndarray(), xo: ti.types.ndarray(), uo: ti.types.ndarray(),
                 rhoo: ti.types.ndarray(), half: ti.f32):
         for i in range(n):
-            x1, u1, rho1 = integrators.lagged_predict(ti.Vector([x[i, 0], x[i, 1]]), ti.Vector([u[i, 0], u[i, 1]]),
+            x1, u1, rho1 = integrators.symplectic_predict(ti.Vector([x[i, 0], x[i, 1]]), ti.Vector([u[i, 0], u[i, 1]]),
                                                       rho[i], ti.Vector([a[i, 0], a[i, 1]]), drho[i], half)
             for c in ti.static(range(2)):
                 xo[i, c] = x1[c]
@@ -55,12 +55,12 @@ def test_lagged_predictor_ti_func_matches_its_numpy_twin(cpu):
             rhoo[i] = rho1
 
     predict(x, u, rho, a, drho, xo, uo, rhoo, half)
-    xw, uw, rhow = integrators.lagged_predict_np(x, u, rho, a, drho, half)
+    xw, uw, rhow = integrators.symplectic_predict_np(x, u, rho, a, drho, half)
     np.testing.assert_allclose(xo, xw, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(uo, uw, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(rhoo, rhow, rtol=1e-6)
     # the position's half step uses u^n only, never the carried acceleration
-    np.testing.assert_array_equal(integrators.lagged_predict_np(x, u, rho, 0 * a, drho, half)[0], xw)
+    np.testing.assert_array_equal(integrators.symplectic_predict_np(x, u, rho, 0 * a, drho, half)[0], xw)
 
 
 def lagged_run(accel, x, u, dt, steps, rate=None):
@@ -68,7 +68,7 @@ def lagged_run(accel, x, u, dt, steps, rate=None):
     with the rates at state 0 (as Simulation.step primes a start)."""
     a = accel(x, u) if rate is None else rate
     for _ in range(steps):
-        xh, uh, _ = integrators.lagged_predict_np(x, u, 1000.0, a, 0.0, 0.5 * dt)
+        xh, uh, _ = integrators.symplectic_predict_np(x, u, 1000.0, a, 0.0, 0.5 * dt)
         a = accel(xh, uh)  # the one evaluation, at the half step: the next step's carried rate
         x, u, _ = integrators.symplectic_correct_np(x, u, 1000.0, 1000.0, a, 0.0, dt)
     return x, u

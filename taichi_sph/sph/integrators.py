@@ -77,18 +77,6 @@ def symplectic_correct_np(x, u, rho, rho_half, a_half, drho_half, dt):
     return x + 0.5 * (u + u1) * dt, u1, rho * (2.0 - eps) / (2.0 + eps)
 
 
-@ti.func
-def lagged_predict(x, u, rho, a_lag, drho_lag, half):
-    """(x, u, rho) at n + 1/2 from state n and the previous step's half-step rates a^{n-1/2},
-    (d rho/dt)^{n-1/2}, half = dt / 2 (Eq. 9.5, predictor): x from u^n, as Eq. 9.4's."""
-    return x + half * u, u + half * a_lag, rho + half * drho_lag
-
-
-def lagged_predict_np(x, u, rho, a_lag, drho_lag, half):
-    """numpy twin of `lagged_predict`."""
-    return x + half * u, u + half * a_lag, rho + half * drho_lag
-
-
 def euler_np(x, u, rho, a, drho, dt):
     """numpy twin of `euler`."""
     u1 = u + a * dt
@@ -232,18 +220,7 @@ class TimeStepper:
                 if accel2 > self.max_accel2[None]:
                     ti.atomic_max(self.max_accel2[None], accel2)
         self.choose_dt()
-        half = 0.5 * self.dt_field[None]
-        for i in range(p.n_fluid):
-            if p.tag[i] == FLUID:
-                self.position_n[i] = p.position[i]
-                self.velocity_n[i] = p.velocity[i]
-                self.density_n[i] = p.density[i]
-                x, u, rho = lagged_predict(p.position[i], p.velocity[i], p.density[i],
-                                           p.acceleration[i], p.density_rate[i], half)
-                rho = self.fluid.floor_density(i, rho)
-                p.position[i] = x
-                p.velocity[i] = u
-                p.density[i] = rho
+        self.predict()  # Eq. 9.4's predictor, with the carried rates in acceleration and density_rate
 
     @ti.func
     def correct(self, plate_bottom, plate_speed):
