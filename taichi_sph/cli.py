@@ -1,5 +1,5 @@
 """Command line: taichi-sph run | report | bench | render | view | sweep | matrix-report | study | hard-cases |
-validate.
+validate | cushion.
 
 Every user error (bad scene, bad value, missing backend, unwritable output) ends with one
 line on stderr naming the problem and exit status 2, never a traceback. A run that blows up
@@ -74,12 +74,13 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("scenes", help="list the shipped scenes, a line each")
 
     render_commands.add_parsers(sub)
-    from taichi_sph.studies import hard_cases, matrix_report, study, sweep, validate
+    from taichi_sph.studies import cushion_cases, hard_cases, matrix_report, study, sweep, validate
     sweep.add_parser(sub)
     hard_cases.add_parser(sub)
     matrix_report.add_parser(sub)
     study.add_parser(sub)
     validate.add_parser(sub)
+    cushion_cases.add_parser(sub)
     return p
 
 
@@ -215,6 +216,11 @@ def cmd_validate(args) -> int:
     return validate_command(args)
 
 
+def cmd_cushion(args) -> int:
+    from taichi_sph.studies.cushion_cases import cmd_cushion as cushion_command
+    return cushion_command(args)
+
+
 def cmd_scenes(args) -> int:
     from taichi_sph.config import catalogue
 
@@ -227,7 +233,7 @@ def cmd_scenes(args) -> int:
 
 COMMANDS = {"run": cmd_run, "scenes": cmd_scenes, "report": cmd_report, "bench": cmd_bench,
             "sweep": cmd_sweep, "matrix-report": cmd_matrix_report, "study": cmd_study,
-            "hard-cases": cmd_hard_cases, "validate": cmd_validate,
+            "hard-cases": cmd_hard_cases, "validate": cmd_validate, "cushion": cmd_cushion,
             **render_commands.COMMANDS}
 
 

@@ -1,0 +1,109 @@
+"""The lumped air cushion (analysis/cushion.py, docs/physics.md §17) against its two analytic
+limits, its scaling, and `taichi-sph cushion` end to end. numpy only: no backend."""
+
+import json
+import math
+
+import pytest
+
+from taichi_sph import cli
+from taichi_sph.analysis import bubbly_shock, cushion, gas_piston
+
+P0 = 101325.0
+
+
+@pytest.mark.parametrize("impact_number", [1.0, 3.0])
+def test_closed_rigid_cushion_is_the_gas_piston(impact_number):
+    """No escape, no acoustic branch, M = rho K: Eq. 17.1-17.4 are Eq. 15.1, so the peak is
+    Eq. 15.2's and its time the theory's (measured: 3e-7 and 2e-4)."""
+    column, layer = 1.0, 0.3
+    speed = math.sqrt(impact_number * P0 * layer / (1000.0 * column))
+    theory = gas_piston.theory(1000.0, column, speed, P0, layer)
+    got = cushion.solve(cushion.Cushion(width=1.0, velocity=speed, gap=layer, escape=False, acoustic=False,
+                                        water_mass=1000.0 * column))
+    assert got.peak_pa == pytest.approx(theory.peak_gauge_pa, rel=1e-3)
+    assert got.peak_time_s == pytest.approx(theory.peak_time_s, rel=2e-3)
+
+
+@pytest.mark.parametrize("aeration", [0.0, 0.016])
+def test_no_room_for_a_cushion_gives_the_piston_shock(aeration):
+    """A closed pocket far thinner than any cushion: the water meets the plate as a piston, and
+    the peak tends to the one-dimensional shock of Eq. 16.4 (rho0 c0 V (1 + 2V/c0) in pure
+    water) as the pocket thins (measured at 10 um: -1.2 % pure, -1.6 % at 1.6 %)."""
+    def error(gap):
+        got = cushion.solve(cushion.Cushion(width=0.25, velocity=4.0, gap=gap, aeration=aeration, escape=False))
+        shock = bubbly_shock.shock_pressure(4.0, aeration, 1000.0, 1480.0, 1.2, P0, 1.0)
+        return got.peak_pa / shock - 1.0
+    thin, thinner = error(1e-4), error(1e-5)
+    assert abs(thinner) < 0.03
+    assert abs(thinner) < 0.5 * abs(thin)
+
+
+def test_the_cushion_lowers_the_peak_before_contact():
+    """Air at 1.2 kg/m^3 escaping past the edges: the peak comes before the water meets the plate,
+    at a gap of order rho_a L / (pi rho_w) (96 um here; measured 88), far below the piston's shock."""
+    c = cushion.Cushion(width=0.25, velocity=4.0, gap=0.02)
+    got = cushion.solve(c)
+    shock = bubbly_shock.shock_pressure(4.0, 0.0, 1000.0, 1480.0, 1.2, P0, 1.0)
+    assert 0.2 * shock < got.peak_pa < 0.5 * shock
+    assert got.gap_m == pytest.approx(1.2 * 0.25 / (math.pi * 1000.0), rel=0.2)
+    assert got.peak_time_s > c.contact_time  # the water was pushed down ahead of the plate
+    assert got.air_left < 0.1
+    assert got.surface_speed == pytest.approx(4.0, rel=0.1)
+
+
+def test_the_gap_at_the_peak_scales_with_the_plate_and_the_densities():
+    """h at the peak ~ L rho_a / rho_w: twice the width twice the gap, twice the water's density
+    half of it (measured 2.000 and 0.505); the peak itself barely moves with the width."""
+    base = dict(width=0.25, velocity=4.0, gap=0.02)
+    ref = cushion.solve(cushion.Cushion(**base))
+    wide = cushion.solve(cushion.Cushion(**{**base, "width": 0.5}))
+    dense = cushion.solve(cushion.Cushion(**base, rho_l=2000.0))
+    assert wide.gap_m / ref.gap_m == pytest.approx(2.0, rel=0.02)
+    assert dense.gap_m / ref.gap_m == pytest.approx(0.5, rel=0.03)
+    assert wide.peak_pa == pytest.approx(ref.peak_pa, rel=0.05)
+
+
+def test_more_air_in_the_water_lowers_the_peak():
+    peaks = [cushion.solve(cushion.Cushion(width=0.25, velocity=4.0, gap=0.02, aeration=a)).peak_pa
+             for a in (0.0, 0.0078, 0.016)]
+    assert peaks[0] > peaks[1] > peaks[2] > 0
+
+
+@pytest.mark.parametrize("key,value", [("aeration", 0.3), ("velocity", 0.0), ("gap", -0.01), ("gamma", 1.0)])
+def test_bad_constants_are_refused_by_name(key, value):
+    with pytest.raises(ValueError, match=key):
+        cushion.Cushion(**{**dict(width=0.25, velocity=4.0, gap=0.02), key: value})
+
+
+def test_cli_one_case_json(capsys):
+    assert cli.main(["cushion", "plate2d_air", "--set", "plate.velocity=5", "--json"]) == 0
+    (case,) = json.loads(capsys.readouterr().out)["cases"]
+    direct = cushion.solve(cushion.Cushion(width=0.25, velocity=5.0, gap=0.02))
+    assert case["velocity"] == 5.0 and case["aeration"] == 0.0
+    assert case["peak_pa"] == pytest.approx(direct.peak_pa, rel=1e-12)
+    assert case["experiment_pa"] == pytest.approx(23.66e5)
+    assert case["ratio_experiment"] == pytest.approx(direct.peak_pa / 23.66e5)
+    assert case["impulse_ratio_experiment"] == pytest.approx(direct.impulse_pa_s / case["experiment_impulse_pa_s"])
+
+
+def test_cli_matrix(capsys):
+    assert cli.main(["cushion", "--matrix", "--json"]) == 0
+    document = json.loads(capsys.readouterr().out)
+    cases = document["cases"]
+    assert len(cases) == 12
+    logs = [abs(math.log(c["ratio_experiment"])) for c in cases if c["ratio_experiment"] is not None]
+    assert len(logs) == 11
+    assert document["mean_abs_log_ratio"] == pytest.approx(sum(logs) / 11)
+
+
+@pytest.mark.parametrize("args,named", [
+    (["plate2d"], "plate.gap"),  # the single-phase scene starts the plate on the water
+    (["plate3d", "--set", "plate.gap=0.02"], "scene.dim"),
+    (["plate2d_air", "--set", "plate.velocity=0"], "velocity"),
+])
+def test_cli_refuses_what_it_cannot_model(args, named, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["cushion", *args])
+    assert exc.value.code == 2
+    assert named in capsys.readouterr().err
