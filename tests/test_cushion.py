@@ -107,3 +107,15 @@ def test_cli_refuses_what_it_cannot_model(args, named, capsys):
         cli.main(["cushion", *args])
     assert exc.value.code == 2
     assert named in capsys.readouterr().err
+
+
+def test_validate_rows_are_the_commands_numbers():
+    """validate's cushion rows (studies/validate_checks.py) read the same solution as the command."""
+    from taichi_sph.studies import validate_checks
+
+    direct = cushion.solve(cushion.Cushion(width=0.25, velocity=7.0, gap=0.02, aeration=0.016))
+    assert validate_checks.cushion_measure(7.0, 0.016, "peak_bar")() == pytest.approx(direct.peak_pa / 1e5, rel=1e-12)
+    assert validate_checks.cushion_measure(7.0, 0.016, "ratio")() == pytest.approx(direct.peak_pa / 4.89e5, rel=1e-9)
+    assert validate_checks.cushion_measure(7.0, 0.016, "gap_um")() == pytest.approx(direct.gap_m * 1e6, rel=1e-12)
+    with pytest.raises(ValueError, match="no experiment"):
+        validate_checks.cushion_measure(5.0, 0.016, "ratio")()  # the experiment has no 5 m/s at 1.6 %

@@ -38,7 +38,7 @@ def test_the_shipped_blocks_are_what_the_shipped_record_renders():
             f"{path.relative_to(ROOT)}: a generated block differs from {RECORD.relative_to(ROOT)}'s; run "
             "`taichi-sph validate --from docs/validation/validation.json --docs .`")
     assert {("README.md", name) for name in README_BLOCKS} <= found
-    assert {("dambreak.md", "dam-break"), ("air.md", "air-matrix")} <= found
+    assert {("dambreak.md", "dam-break"), ("air.md", "air-matrix"), ("air.md", "cushion-matrix")} <= found
 
 
 def made_up_record(value=lambda name: 1.0 + len(name) % 7 / 10) -> dict:
@@ -61,15 +61,17 @@ def table_row(text: str, aeration: str, velocity: str) -> list[str]:
 def test_a_row_lands_in_its_cell_and_the_ratio_follows():
     seed_v4 = validate_checks.matrix_row("seed", 4.0, 0.0, 350.0, "P2 peak (bar)")
     air_v7 = validate_checks.matrix_row("air", 7.0, 0.0078, None, "P2 peak (bar)")
-    values = {seed_v4: 12.345, air_v7: 45.6}
+    cushion_v7 = validate_checks.matrix_row("cushion", 7.0, 0.0078, None, "P2 peak (bar)")
+    values = {seed_v4: 12.345, air_v7: 45.6, cushion_v7: 7.89}
     record = validate_docs.Record(made_up_record(lambda name: values.get(name, 1.0)))
     text = validate_docs.p2_table(record)
     cells = table_row(text, "0", "4")
     assert cells[3] == "12.35"  # P2, seed
-    assert cells[6] == "16.98"  # the experiment, from the reference table
-    assert cells[8] == f"{12.345 / 16.98:.2f}"  # seed / exp.
+    assert cells[7] == "16.98"  # the experiment, from the reference table
+    assert cells[9] == f"{12.345 / 16.98:.2f}"  # seed / exp.
     cells = table_row(text, "0.78 %", "7")
-    assert cells[1] == "122" and cells[5] == "45.60" and cells[10] == f"{45.6 / 3.02:.2f}"
+    assert cells[1] == "122" and cells[5] == "45.60" and cells[11] == f"{45.6 / 3.02:.2f}"
+    assert cells[6] == "7.89" and cells[12] == f"{7.89 / 3.02:.2f}"  # the lumped cushion's column
     assert "commit abc1234, Test CPU (2 cores)" in text
 
 
@@ -144,4 +146,5 @@ def test_every_matrix_case_has_its_rows_in_the_full_level():
     for case in sweep.matrix_cases():
         for model in ("seed", "accurate"):
             assert validate_checks.matrix_row(model, case.velocity, case.aeration, case.c0, "P2 peak (bar)") in names
-        assert validate_checks.matrix_row("air", case.velocity, case.aeration, None, "P2 peak (bar)") in names
+        for model in ("air", "cushion"):
+            assert validate_checks.matrix_row(model, case.velocity, case.aeration, None, "P2 peak (bar)") in names

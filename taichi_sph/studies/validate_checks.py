@@ -11,12 +11,13 @@ hours on two cores).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 
 from taichi_sph.analysis import dambreak, series
 from taichi_sph.analysis import report as run_report
-from taichi_sph.studies import hard_cases, matrix_results, study, sweep
+from taichi_sph.studies import cushion_cases, hard_cases, matrix_results, study, sweep
 from taichi_sph.studies.reference import load_reference, same_aeration
 from taichi_sph.studies.validate import (
     AtLeast,
@@ -30,7 +31,7 @@ from taichi_sph.studies.validate import (
     Within,
     register,
 )
-from taichi_sph.units import PERCENT
+from taichi_sph.units import MS_PER_S, PERCENT
 
 # --------------------------------------------------------------------------- measures
 # Small adapters from a run to the existing analysis; each raises ValueError when it cannot say.
@@ -228,7 +229,10 @@ def matrix_label(velocity: float, aeration: float, c0: float | None = None) -> s
 
 def matrix_row(model: str, velocity: float, aeration: float, c0: float | None, what: str) -> str:
     """A matrix row's name; studies/validate_docs.py finds the rows by it. model: a numerics
-    preset, or "air" (plate2d_air at dx = AIR_MATRIX_DX)."""
+    preset, "air" (plate2d_air at dx = AIR_MATRIX_DX) or "cushion" (the lumped cushion on
+    plate2d_air's constants, analysis/cushion.py)."""
+    if model == "cushion":
+        return f"cushion matrix {matrix_label(velocity, aeration)}: {what} (lumped cushion)"
     if model == "air":
         return f"air matrix {matrix_label(velocity, aeration)}, dx = {AIR_MATRIX_DX:g}: {what} (air)"
     return f"matrix {matrix_label(velocity, aeration, c0)}: {what} ({model})"
@@ -284,10 +288,20 @@ def edge_over_centre(run: RunResult) -> float:
 SHAPE_MODELS = ("accurate", "air")  # the models whose pulse shape the air's docs compare
 
 
+def p2_impulse_over_experiment(run: RunResult) -> float:
+    """The seed's impulse of P2's main pulse over the experiment's (seed Table 5, pure water);
+    a lower bound where the pulse had not fallen back within the impact window."""
+    impulse = next(i for i in matrix_case_report(run).impulses if i.probe == matrix_results.ACOUSTIC_PROBE)
+    if impulse.ratio_experiment is None:
+        raise ValueError("no P2 impulse or no experiment for this case")
+    return impulse.ratio_experiment
+
+
 def _register_experiment_rows(model: str, cases: list, runs: list[SceneRun], pure_goal: Goal | None,
-                              claim: str) -> None:
+                              claim: str, aerated_goal: Goal | None = None) -> None:
     """Each case's P2 peak (bar, recorded) and P2 / experiment (pure water against pure_goal,
-    aerated recorded), then the mean |ln| over the cases."""
+    aerated against aerated_goal), then the mean |ln| over the cases; for the air, P2's impulse
+    over the experiment's in pure water (within IMPULSE_GOAL)."""
     reference = load_reference()
     for case, run in zip(cases, runs, strict=True):
         c0 = None if model == "air" else case.c0
@@ -297,7 +311,12 @@ def _register_experiment_rows(model: str, cases: list, runs: list[SceneRun], pur
         if experiment is not None and experiment.experiment_bar is not None:
             pure = same_aeration(case.aeration, 0.0)
             register(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 peak / experiment"), "full",
-                           (run,), p2_over_experiment, pure_goal if pure else None, claim))
+                           (run,), p2_over_experiment, pure_goal if pure else aerated_goal, claim))
+            if model == "air" and pure:
+                register(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 impulse / experiment"),
+                               "full", (run,), p2_impulse_over_experiment, IMPULSE_GOAL,
+                               "docs/air.md (goal +-20 %; a lower bound where the pulse outlasts the impact "
+                               "window)"))
         if model in SHAPE_MODELS:
             register(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 rise time (ms)"), "full", (run,),
                            p2_rise_time_ms, None, "docs/air.md, what the air changes", unit="ms"))
@@ -365,6 +384,8 @@ def _register_gas_piston(level: str, dx: float, impact_numbers: tuple[float, ...
 GAS_PISTON_FULL = (0.01, (0.5, 1.0, 3.0, 5.0))  # dx and the impact numbers S of the full level
 AIR_MATRIX_DX = 0.02  # the air model's matrix (docs/air.md): the resolution its runs afford here
 MEAN_LOG_GOAL = 0.15  # mean |ln(P2 / experiment)| over the cases with an experiment, the air model's goal
+PEAK_GOAL = Within(1.0, 0.30)  # the air's and the cushion's P2 against the experiment, every case
+IMPULSE_GOAL = Within(1.0, 0.20)  # their P2 impulse against the experiment's (pure water, seed Table 5)
 
 
 def _register_air(level: str) -> None:
@@ -378,7 +399,58 @@ def _register_air(level: str) -> None:
     cases = sweep.matrix_cases()
     runs = [SceneRun("plate2d_air", (f"plate.velocity={c.velocity:g}", f"fluid.aeration={c.aeration:g}",
                                      f"resolution.dx={AIR_MATRIX_DX:g}", NO_FRAMES)) for c in cases]
-    _register_experiment_rows("air", cases, runs, Within(1.0, 0.30), "docs/air.md (goal +-30 %)")
+    _register_experiment_rows("air", cases, runs, PEAK_GOAL, "docs/air.md (goal +-30 %)", PEAK_GOAL)
+
+
+CUSHION_STATE = {  # the state at the cushion's peak, in the docs' units
+    "gap_um": lambda peak: peak.gap_m * 1e6,
+    "delay_ms": lambda peak: (peak.peak_time_s - peak.contact_time_s) * MS_PER_S,
+}
+
+
+@functools.cache
+def cushion_case(velocity: float, aeration: float) -> cushion_cases.CushionCase:
+    """The lumped cushion on plate2d_air's constants at (V, aeration) (analysis/cushion.py)."""
+    scene = SceneRun("plate2d_air", (f"plate.velocity={velocity:g}", f"fluid.aeration={aeration:g}")).load_scene()
+    return cushion_cases.case(scene)
+
+
+def cushion_measure(velocity: float, aeration: float, field_name: str) -> Callable[[], float]:
+    def measure() -> float:
+        result = cushion_case(velocity, aeration)
+        value = CUSHION_STATE[field_name](result.peak) if field_name in CUSHION_STATE else getattr(result, field_name)
+        if value is None:
+            raise ValueError(f"no experiment for the cushion's {field_name}")
+        return float(value)
+    return measure
+
+
+def cushion_mean_log_ratio() -> float:
+    return cushion_cases.mean_log_ratio([cushion_case(c.velocity, c.aeration) for c in sweep.matrix_cases()])
+
+
+def _register_cushion() -> None:
+    """The lumped cushion over the seed's matrix against the experiment (no run: numpy, seconds)."""
+    reference = load_reference()
+    claim = "docs/air.md, the lumped cushion (goal +-30 %, the air model's)"
+    for case in sweep.matrix_cases():
+        v, a = case.velocity, case.aeration
+        register(Check(matrix_row("cushion", v, a, None, "P2 peak (bar)"), "full", (),
+                       cushion_measure(v, a, "peak_bar"), None, "docs/air.md, the lumped cushion", unit="bar"))
+        register(Check(matrix_row("cushion", v, a, None, "gap at the peak (um)"), "full", (),
+                       cushion_measure(v, a, "gap_um"), None, "docs/air.md, the lumped cushion", unit="um"))
+        register(Check(matrix_row("cushion", v, a, None, "peak after the nominal contact h0 / V (ms)"), "full", (),
+                       cushion_measure(v, a, "delay_ms"), None, "docs/air.md, the lumped cushion", unit="ms"))
+        experiment = reference.peak(a, v, matrix_results.ACOUSTIC_PROBE)
+        if experiment is not None and experiment.experiment_bar is not None:
+            register(Check(matrix_row("cushion", v, a, None, "P2 peak / experiment"), "full", (),
+                           cushion_measure(v, a, "ratio"), PEAK_GOAL, claim))
+        if same_aeration(a, 0.0):
+            register(Check(matrix_row("cushion", v, a, None, "P2 impulse / experiment"), "full", (),
+                           cushion_measure(v, a, "impulse_ratio"), IMPULSE_GOAL,
+                           "docs/air.md, the lumped cushion (goal +-20 %)"))
+    register(Check(mean_log_ratio_row("cushion"), "full", (), cushion_mean_log_ratio, AtMost(MEAN_LOG_GOAL),
+                   "README, Results at a glance; docs/air.md (goal 0.15)"))
 
 
 def register_builtin() -> None:
@@ -403,6 +475,7 @@ def register_builtin() -> None:
     _register_piston("full", 0.01, {"seed": 0.05, "accurate": 0.02})
     _register_gas_piston("full", *GAS_PISTON_FULL, 0.05, 0.10, "docs/air.md (within 5 % and 10 %)")
     _register_air("full")
+    _register_cushion()
     v4_pure = _register_matrix(0.01)
     _register_plate("full", v4_pure,
                     {"seed": (Within(1.0, matrix_results.MEAN_TOLERANCE_PURE), AtMost(matrix_results.OVERSHOOT_LIMIT)),

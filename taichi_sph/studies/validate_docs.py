@@ -37,6 +37,7 @@ from taichi_sph.studies.validate_checks import (
     acoustic_range_row,
     matrix_goal_count,
     matrix_row,
+    mean_log_ratio_row,
 )
 from taichi_sph.units import PA_PER_BAR, PERCENT
 
@@ -79,17 +80,25 @@ def _range(low: float, high: float, spec: str) -> str:
     return f"{low:{spec}}" if format(low, spec) == format(high, spec) else f"{low:{spec}}-{high:{spec}}"
 
 
+TABLE_MODELS = (*MODEL_ORDER, "cushion")  # the README's P2 columns: the run models and the lumped cushion
+
+
+def _c0(model: str, case) -> float | None:
+    """The c0 part of a matrix row's name: the seed's for the presets, none for the physical models."""
+    return None if model in ("air", "cushion") else case.c0
+
+
 def p2_table(record: Record) -> str:
     """The P2 peak of each model over the seed's matrix beside the experiment (matrix_report's table)."""
     peaks: dict[tuple[float, float, str], float] = {}
     for case in sweep.matrix_cases():
-        for model in MODEL_ORDER:
-            c0 = None if model == "air" else case.c0
-            value = record.value(matrix_row(model, case.velocity, case.aeration, c0, "P2 peak (bar)"))
+        for model in TABLE_MODELS:
+            value = record.value(matrix_row(model, case.velocity, case.aeration, _c0(model, case), "P2 peak (bar)"))
             peaks[(case.aeration, case.velocity, model)] = value
-    lines = p2_side_by_side(peaks, list(MODEL_ORDER), load_reference())
+    lines = p2_side_by_side(peaks, list(TABLE_MODELS), load_reference())
     lines += ["", f"Measured by `taichi-sph validate --level full`: {record.stamp_text()}; seed and accurate at "
-                  f"dx = 0.01, air at dx = {AIR_MATRIX_DX:g} "
+                  f"dx = 0.01, air at dx = {AIR_MATRIX_DX:g}; cushion: the lumped air cushion on the air scene's "
+                  "constants (docs/physics.md §17, `taichi-sph cushion --matrix`), no run "
                   "([docs/validation/validation.md](docs/validation/validation.md) lists each run, and which "
                   "were read from an earlier validate's files)."]
     return "\n".join(lines)
@@ -120,19 +129,31 @@ def air(record: Record) -> str:
     dx, numbers = GAS_PISTON_FULL
     peak = max(abs(record.value(f"gas piston S = {s:g}: peak air pressure / theory") - 1) for s in numbers)
     time = max(abs(record.value(f"gas piston S = {s:g}: time to the peak / theory") - 1) for s in numbers)
+    air_pure, air_aerated = _experiment_ratios(record, "air")
+    cushion_pure, cushion_aerated = _experiment_ratios(record, "cushion")
+    return (f"The gas piston's peak is within {peak * PERCENT:.2f} % of the theory and its time within "
+            f"{time * PERCENT:.2f} % over impact numbers {min(numbers):g}-{max(numbers):g} at dx = {dx:g}; the "
+            f"plate through the air at dx = {AIR_MATRIX_DX:g} reads {_range(min(air_pure), max(air_pure), '.2f')} "
+            f"times the experiment's P2 in pure water and {_range(min(air_aerated), max(air_aerated), '.1f')} "
+            f"times aerated (mean \\|ln\\| {record.value(mean_log_ratio_row('air')):.2f}); the lumped cushion "
+            f"(the air escaping from under the plate, docs/physics.md §17) "
+            f"{_range(min(cushion_pure), max(cushion_pure), '.2f')} and "
+            f"{_range(min(cushion_aerated), max(cushion_aerated), '.1f')} times (mean \\|ln\\| "
+            f"{record.value(mean_log_ratio_row('cushion')):.2f}; the goal is 0.15) "
+            f"(`taichi-sph validate --level full`: {record.stamp_text()}).")
+
+
+def _experiment_ratios(record: Record, model: str) -> tuple[list[float], list[float]]:
+    """A physical model's P2 / experiment over the cases with an experiment: pure, aerated."""
     reference = load_reference()
     pure, aerated = [], []
     for case in sweep.matrix_cases():
         ref = reference.peak(case.aeration, case.velocity, "P2")
         if ref is None or ref.experiment_bar is None:
             continue
-        value = record.value(matrix_row("air", case.velocity, case.aeration, None, "P2 peak / experiment"))
+        value = record.value(matrix_row(model, case.velocity, case.aeration, None, "P2 peak / experiment"))
         (pure if case.aeration == 0 else aerated).append(value)
-    return (f"The gas piston's peak is within {peak * PERCENT:.2f} % of the theory and its time within "
-            f"{time * PERCENT:.2f} % over impact numbers {min(numbers):g}-{max(numbers):g} at dx = {dx:g}; the "
-            f"plate through the air at dx = {AIR_MATRIX_DX:g} reads {_range(min(pure), max(pure), '.2f')} times "
-            f"the experiment's P2 in pure water and {_range(min(aerated), max(aerated), '.1f')} times aerated "
-            f"(`taichi-sph validate --level full`: {record.stamp_text()}).")
+    return pure, aerated
 
 
 def air_matrix(record: Record) -> str:
@@ -165,6 +186,41 @@ def air_matrix(record: Record) -> str:
             "the larger of P1 and P3 over P2, each the impact's peak."])
 
 
+def cushion_matrix(record: Record) -> str:
+    """The lumped cushion over the seed's matrix: P2, the state at its peak, and P2 and its
+    impulse against the experiment beside the air model's."""
+    reference = load_reference()
+    rows = []
+    for case in sweep.matrix_cases():
+        v, a = case.velocity, case.aeration
+
+        def row(model: str, what: str, v: float = v, a: float = a) -> float | None:
+            return record.optional(matrix_row(model, v, a, None, what))
+
+        def ratio(value: float | None) -> str:
+            return "-" if value is None else f"{value:.2f}"
+
+        ref = reference.peak(a, v, "P2")
+        rows.append((f"{a * PERCENT:g} %" if a else "0", f"{v:g}", f"{row('cushion', 'P2 peak (bar)'):.2f}",
+                     f"{row('cushion', 'gap at the peak (um)'):.0f}",
+                     f"{row('cushion', 'peak after the nominal contact h0 / V (ms)'):.3f}",
+                     "-" if ref is None or ref.experiment_bar is None else f"{ref.experiment_bar:g}",
+                     ratio(row("cushion", "P2 peak / experiment")), ratio(row("air", "P2 peak / experiment")),
+                     ratio(row("cushion", "P2 impulse / experiment")),
+                     ratio(row("air", "P2 impulse / experiment"))))
+    header = ("aeration", "V (m/s)", "P2, cushion (bar)", "gap at its peak (um)", "peak after h0 / V (ms)",
+              "experiment (bar)", "cushion / exp.", "air / exp.", "impulse: cushion / exp.",
+              "impulse: air / exp. (a lower bound)")
+    return "\n".join(markdown_table(header, rows) + [
+        "", f"`taichi-sph validate --level full`: {record.stamp_text()}. Mean |ln(P2 / experiment)| over the 11 "
+            f"cases: cushion {record.value(mean_log_ratio_row('cushion')):.3f}, air "
+            f"{record.value(mean_log_ratio_row('air')):.3f} (goal 0.15). The cushion: `taichi-sph cushion "
+            "plate2d_air --matrix`, no run; the air: plate2d_air at dx = "
+            f"{AIR_MATRIX_DX:g}; impulses: the seed's 1/2 P_max (dt_rise + dt_fall) of P2's main pulse against "
+            "seed Table 5 (pure water only); the air's pulse outlasts its impact window, so its ratio is a "
+            "lower bound."])
+
+
 def piston_shock_bar(velocity: float, aeration: float) -> float:
     """Eq. 16.4 for plate2d_air's water at this aeration (its mixture's constants), in bar."""
     from taichi_sph.studies.validate import SceneRun
@@ -191,6 +247,7 @@ BLOCKS: dict[str, Callable[[Record], str]] = {
     "matrix-goals": matrix_goals,
     "air": air,
     "air-matrix": air_matrix,
+    "cushion-matrix": cushion_matrix,
     "dam-break": dam_break,
 }
 
