@@ -99,7 +99,7 @@ def test_cli_matrix(capsys):
 
 @pytest.mark.parametrize("args,named", [
     (["plate2d"], "plate.gap"),  # the single-phase scene starts the plate on the water
-    (["plate3d", "--set", "plate.gap=0.02"], "scene.dim"),
+    (["plate3d", "--set", "plate.gap=0.02", "--set", "plate.depth=0.2"], "plate.depth"),
     (["plate2d_air", "--set", "plate.velocity=0"], "velocity"),
 ])
 def test_cli_refuses_what_it_cannot_model(args, named, capsys):
@@ -119,3 +119,50 @@ def test_validate_rows_are_the_commands_numbers():
     assert validate_checks.cushion_measure(7.0, 0.016, "gap_um")() == pytest.approx(direct.gap_m * 1e6, rel=1e-12)
     with pytest.raises(ValueError, match="no experiment"):
         validate_checks.cushion_measure(5.0, 0.016, "ratio")()  # the experiment has no 5 m/s at 1.6 %
+
+
+def test_a_square_escapes_by_four_edges():
+    """Eq. 17.3-17.4 for the square plate of side L: its four edges over L are a strip's two over
+    L / 2, with the square's own added mass (half the equal-area disk's, 4 / (3 pi^1.5) rho L)."""
+    square = cushion.Cushion(width=0.25, velocity=4.0, gap=0.02, shape="square")
+    assert square.mass == pytest.approx(0.5 * 8.0 / 3.0 * 1000.0 * (0.25 / math.sqrt(math.pi)) ** 3 / 0.25 ** 2)
+    strip = cushion.Cushion(width=0.125, velocity=4.0, gap=0.02, water_mass=square.mass)
+    a, b = cushion.solve(square), cushion.solve(strip)
+    assert a.peak_pa == pytest.approx(b.peak_pa, rel=1e-12) and a.gap_m == pytest.approx(b.gap_m, rel=1e-12)
+
+
+def test_cli_square_plate(capsys):
+    assert cli.main(["cushion", "plate3d", "--set", "plate.gap=0.02", "--set", "fluid.c0=1480", "--json"]) == 0
+    (case,) = json.loads(capsys.readouterr().out)["cases"]
+    direct = cushion.solve(cushion.Cushion(width=0.25, velocity=4.0, gap=0.02, shape="square"))
+    assert case["shape"] == "square"
+    assert case["peak_pa"] == pytest.approx(direct.peak_pa, rel=1e-12)
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["cushion", "plate3d", "--set", "plate.gap=0.02", "--shape", "strip"])
+    assert exc.value.code == 2 and "--shape strip" in capsys.readouterr().err
+
+
+def test_the_command_line_parser_does_not_load_taichi():
+    """Taichi prints its banner on stdout when imported: `report --json` and `cushion --json` stay
+    JSON only if building the parser imports no taichi (the cushion loads it when it solves)."""
+    import subprocess
+    import sys
+
+    code = "import sys; from taichi_sph import cli; cli._parser(); print('taichi' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+
+
+def test_shapes_agree():
+    from taichi_sph.studies import cushion_cases
+
+    assert cushion_cases.SHAPES == tuple(cushion.SHAPES)
+
+
+def test_json_is_all_that_stdout_holds():
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "taichi_sph", "cushion", "--json"], capture_output=True, text=True,
+                          check=True)
+    assert json.loads(proc.stdout)["cases"][0]["shape"] == "strip"

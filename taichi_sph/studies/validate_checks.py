@@ -233,6 +233,8 @@ def matrix_row(model: str, velocity: float, aeration: float, c0: float | None, w
     plate2d_air's constants, analysis/cushion.py)."""
     if model == "cushion":
         return f"cushion matrix {matrix_label(velocity, aeration)}: {what} (lumped cushion)"
+    if model == "cushion-square":
+        return f"cushion matrix {matrix_label(velocity, aeration)}: {what} (lumped cushion, square plate)"
     if model == "air":
         return f"air matrix {matrix_label(velocity, aeration)}, dx = {AIR_MATRIX_DX:g}: {what} (air)"
     return f"matrix {matrix_label(velocity, aeration, c0)}: {what} ({model})"
@@ -409,15 +411,17 @@ CUSHION_STATE = {  # the state at the cushion's peak, in the docs' units
 
 
 @functools.cache
-def cushion_case(velocity: float, aeration: float) -> cushion_cases.CushionCase:
-    """The lumped cushion on plate2d_air's constants at (V, aeration) (analysis/cushion.py)."""
+def cushion_case(velocity: float, aeration: float, shape: str = "strip") -> cushion_cases.CushionCase:
+    """The lumped cushion on plate2d_air's constants at (V, aeration) (analysis/cushion.py); shape
+    "square": the experiment's square plate of the same width."""
     scene = SceneRun("plate2d_air", (f"plate.velocity={velocity:g}", f"fluid.aeration={aeration:g}")).load_scene()
-    return cushion_cases.case(scene)
+    return cushion_cases.case(scene, shape=shape)
 
 
-def cushion_measure(velocity: float, aeration: float, field_name: str) -> Callable[[], float]:
+def cushion_measure(velocity: float, aeration: float, field_name: str,
+                    shape: str = "strip") -> Callable[[], float]:
     def measure() -> float:
-        result = cushion_case(velocity, aeration)
+        result = cushion_case(velocity, aeration, shape)
         value = CUSHION_STATE[field_name](result.peak) if field_name in CUSHION_STATE else getattr(result, field_name)
         if value is None:
             raise ValueError(f"no experiment for the cushion's {field_name}")
@@ -425,8 +429,11 @@ def cushion_measure(velocity: float, aeration: float, field_name: str) -> Callab
     return measure
 
 
-def cushion_mean_log_ratio() -> float:
-    return cushion_cases.mean_log_ratio([cushion_case(c.velocity, c.aeration) for c in sweep.matrix_cases()])
+def cushion_mean_log_ratio(shape: str = "strip") -> Callable[[], float]:
+    def measure() -> float:
+        return cushion_cases.mean_log_ratio([cushion_case(c.velocity, c.aeration, shape)
+                                             for c in sweep.matrix_cases()])
+    return measure
 
 
 def _register_cushion() -> None:
@@ -449,8 +456,21 @@ def _register_cushion() -> None:
             register(Check(matrix_row("cushion", v, a, None, "P2 impulse / experiment"), "full", (),
                            cushion_measure(v, a, "impulse_ratio"), IMPULSE_GOAL,
                            "docs/air.md, the lumped cushion (goal +-20 %)"))
-    register(Check(mean_log_ratio_row("cushion"), "full", (), cushion_mean_log_ratio, AtMost(MEAN_LOG_GOAL),
+    register(Check(mean_log_ratio_row("cushion"), "full", (), cushion_mean_log_ratio(), AtMost(MEAN_LOG_GOAL),
                    "README, Results at a glance; docs/air.md (goal 0.15)"))
+    # the experiment's plate: a square of the same side (docs/air.md, the lumped cushion)
+    claim = "docs/air.md, the lumped cushion, the square plate"
+    for case in sweep.matrix_cases():
+        v, a = case.velocity, case.aeration
+        experiment = reference.peak(a, v, matrix_results.ACOUSTIC_PROBE)
+        if experiment is not None and experiment.experiment_bar is not None:
+            register(Check(matrix_row("cushion-square", v, a, None, "P2 peak / experiment"), "full", (),
+                           cushion_measure(v, a, "ratio", "square"), PEAK_GOAL, claim))
+        if same_aeration(a, 0.0):
+            register(Check(matrix_row("cushion-square", v, a, None, "P2 impulse / experiment"), "full", (),
+                           cushion_measure(v, a, "impulse_ratio", "square"), IMPULSE_GOAL, claim))
+    register(Check(mean_log_ratio_row("cushion-square"), "full", (), cushion_mean_log_ratio("square"),
+                   AtMost(MEAN_LOG_GOAL), claim))
 
 
 def register_builtin() -> None:

@@ -205,17 +205,21 @@ def cushion_matrix(record: Record) -> str:
                      f"{row('cushion', 'gap at the peak (um)'):.0f}",
                      f"{row('cushion', 'peak after the nominal contact h0 / V (ms)'):.3f}",
                      "-" if ref is None or ref.experiment_bar is None else f"{ref.experiment_bar:g}",
-                     ratio(row("cushion", "P2 peak / experiment")), ratio(row("air", "P2 peak / experiment")),
+                     ratio(row("cushion", "P2 peak / experiment")),
+                     ratio(row("cushion-square", "P2 peak / experiment")), ratio(row("air", "P2 peak / experiment")),
                      ratio(row("cushion", "P2 impulse / experiment")),
+                     ratio(row("cushion-square", "P2 impulse / experiment")),
                      ratio(row("air", "P2 impulse / experiment"))))
     header = ("aeration", "V (m/s)", "P2, cushion (bar)", "gap at its peak (um)", "peak after h0 / V (ms)",
-              "experiment (bar)", "cushion / exp.", "air / exp.", "impulse: cushion / exp.",
-              "impulse: air / exp. (a lower bound)")
+              "experiment (bar)", "cushion / exp.", "square / exp.", "air / exp.", "impulse: cushion / exp.",
+              "square", "air (a lower bound)")
     return "\n".join(markdown_table(header, rows) + [
         "", f"`taichi-sph validate --level full`: {record.stamp_text()}. Mean |ln(P2 / experiment)| over the 11 "
-            f"cases: cushion {record.value(mean_log_ratio_row('cushion')):.3f}, air "
+            f"cases: cushion {record.value(mean_log_ratio_row('cushion')):.3f}, square "
+            f"{record.value(mean_log_ratio_row('cushion-square')):.3f}, air "
             f"{record.value(mean_log_ratio_row('air')):.3f} (goal 0.15). The cushion: `taichi-sph cushion "
-            "plate2d_air --matrix`, no run; the air: plate2d_air at dx = "
+            "plate2d_air --matrix`, the 2D strip, no run; square: `--shape square`, the experiment's square plate "
+            "of the same side; the air: plate2d_air at dx = "
             f"{AIR_MATRIX_DX:g}; impulses: the seed's 1/2 P_max (dt_rise + dt_fall) of P2's main pulse against "
             "seed Table 5 (pure water only); the air's pulse outlasts its impact window, so its ratio is a "
             "lower bound."])
