@@ -140,7 +140,7 @@ def test_a_loaded_scene_records_the_overrides_that_rebuild_it():
     scene = taichi_sph.load_scene("plate2d", wanted)
     from taichi_sph.api import _overrides_of
     rebuilt = scene_mod.load("plate2d", _overrides_of(scene))
-    assert rebuilt.flat() == scene.flat() and rebuilt.time.cfl == 0.2 and rebuilt.time.scheme == "symplectic"
+    assert rebuilt.flat() == scene.flat() and rebuilt.time.cfl == 0.2 and rebuilt.time.scheme == "symplectic1"
     assert _overrides_of(taichi_sph.load_scene("plate2d")) == []
 
 

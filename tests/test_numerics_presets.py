@@ -43,7 +43,7 @@ def test_a_preset_from_set_replaces_the_files_numerics_and_set_keys_win():
         assert value(s, section, key) == accurate_value, f"{section}.{key}"
     assert s.time.cfl != 0.1  # plate2d's file says 0.1: a preset given with --set wins over the file
     s = scene.load("plate2d", [ACCURATE, "time.cfl=0.15", "fluid.delta_sph=0"])
-    assert s.time.cfl == 0.15 and s.fluid.delta_sph == 0.0 and s.time.scheme == "symplectic"
+    assert s.time.cfl == 0.15 and s.fluid.delta_sph == 0.0 and s.time.scheme == "symplectic1"
 
 
 def test_keys_in_a_file_win_over_the_preset_the_file_names(tmp_path):
@@ -51,7 +51,7 @@ def test_keys_in_a_file_win_over_the_preset_the_file_names(tmp_path):
     path = tmp_path / "tuned.toml"
     path.write_text(text.replace("[time]\n", "[time]\ncfl = 0.15\n", 1) + '\n[numerics]\npreset = "accurate"\n')
     s = scene.load(path)
-    assert s.numerics.preset == "accurate" and s.time.scheme == "symplectic"
+    assert s.numerics.preset == "accurate" and s.time.scheme == "symplectic1"
     assert s.time.cfl == 0.15
     assert scene.load(path, [ACCURATE]).time.cfl == PRESETS["accurate"][("time", "cfl")]
 

@@ -115,8 +115,10 @@ def test_killed_run_leaves_a_readable_file(tmp_path):
         assert f["probes/time"].shape == f["probes/P2"].shape
 
 
-# the lagged symplectic scheme carries its rates between steps in the checkpoint (physics.md §9.6)
-LAGGED = ["--set", "numerics.preset=accurate", "--set", "time.scheme=symplectic1"]
+# the accurate preset's lagged symplectic scheme carries its rates between steps in the
+# checkpoint (physics.md §9.6); at C = 0.3, so that step 200 falls well inside the run (its own
+# C = 0.4 ends it near step 205)
+LAGGED = ["--set", "numerics.preset=accurate", "--set", "time.cfl=0.3"]
 
 
 @pytest.mark.parametrize("scheme", [[], LAGGED], ids=["seed", "symplectic1"])

@@ -241,7 +241,7 @@ def test_specs_run_coarse_to_fine_with_the_presets_alternating():
     assert len({s.stem for s in specs}) == 24  # every run its own row file
     accurate = study.CaseSpec("plate", 0.04, None, None, None, "accurate")
     assert "numerics.preset=accurate" in accurate.overrides() and accurate.stem == "plate_accurate_dx0.04"
-    assert accurate.load_scene().time.scheme == "symplectic"
+    assert accurate.load_scene().time.scheme == "symplectic1"
     assert study.CaseSpec("plate", 0.04, None, None, None).load_scene().time.scheme == "euler"
     # the piston scene's 1.1 m tank is too short for dx = 0.04: the study makes it taller
     assert "tank.height=1.17" in study.overrides_for(study.CaseSpec("piston", 0.04, None, None, None))

@@ -1,12 +1,14 @@
 """The lagged symplectic scheme (time.scheme = "symplectic1", docs/physics.md §9.6): the
 symplectic predictor-corrector (Eq. 9.4) with its predictor's rates carried from the previous
-step's sweep at n - 1/2 (Eq. 9.5), so one sweep over the pairs per step.
+step's sweep at n - 1/2 (Eq. 9.5), so one sweep over the pairs per step: the accurate preset's
+scheme, at C = 0.4 (tests/test_numerics_presets.py holds the preset to its anchors).
 
 Its ti.func against the numpy twin; the twins on an oscillator (bounded energy) and in free
 fall (exact); the step's passes (one sweep); the carried rates through a checkpoint, to the bit;
-the refused combination with the Shepard filter, with both keys named; the coarse piston's
-front and plateau within the accurate preset's tolerances (tests/test_numerics_presets.py); the
-air phase (the gas piston within 2 % of its theory).
+the refused combination with the Shepard filter, with both keys named; the air phase (the gas
+piston within 2 % of its theory). The two-sweep scheme (time.scheme = "symplectic" at C = 0.3,
+the preset's until 2026-12-21) stays an option: the coarse plate, the piston's front and plateau
+and the still tank hold it to the preset's tolerances here.
 """
 
 import json
@@ -31,6 +33,7 @@ from taichi_sph.sph.solver import LAGGED_PASSES, SYMPLECTIC_PASSES, Simulation
 
 LAGGED = ["numerics.preset=accurate", "time.scheme=symplectic1"]
 COARSE_PLATE = [*LAGGED, "resolution.dx=0.04", "time.end=0.002"]
+TWO_SWEEP = ["time.scheme=symplectic", "time.cfl=0.3"]  # after the preset's keys
 
 
 def test_the_predictor_with_carried_rates_matches_its_numpy_twin(cpu):
@@ -168,10 +171,10 @@ def test_lagged_scheme_resumes_bit_for_bit_with_its_carried_rates(cpu):
     assert bare.time > first.time
 
 
-def test_coarse_plate_impact_neither_rings_nor_sags(cpu):
-    # measured 2026-12-21 at dx = 0.04: acoustic mean 0.945, overshoot 1.050 (the two-sweep
-    # symplectic scheme 0.952 / 1.037); the bounds of tests/test_numerics_presets.py
-    s = scene.load("plate2d", COARSE_PLATE)
+def test_two_sweep_scheme_coarse_plate_impact_neither_rings_nor_sags(cpu):
+    # measured 2026-12-15 at dx = 0.04: acoustic mean 0.952, overshoot 1.037; the bounds of
+    # tests/test_numerics_presets.py
+    s = scene.load("plate2d", [*COARSE_PLATE, *TWO_SWEEP])
     t, p = run_probes(Simulation(s), s.time.end)
     check = series.acoustic_check(t, p[:, [pr.name for pr in s.probes].index("P2")], s.fluid.rho0, s.c0,
                                   s.plate.velocity, s.plate.width / 2)
@@ -181,17 +184,17 @@ def test_coarse_plate_impact_neither_rings_nor_sags(cpu):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("dx", [0.04, 0.02])
-def test_piston_front_and_plateau_within_the_presets_tolerances(cpu, dx):
-    peak_upper, peak_lower, plateau = piston_front(dx, velocity=3.0, extra=["time.scheme=symplectic1"])
+def test_two_sweep_scheme_piston_front_and_plateau_within_the_presets_tolerances(cpu, dx):
+    peak_upper, peak_lower, plateau = piston_front(dx, velocity=3.0, extra=TWO_SWEEP)
     assert peak_upper <= 1.10 and peak_lower <= 1.10
     assert plateau == pytest.approx(1.0, abs=0.02)
 
 
 @pytest.mark.slow
-def test_still_tank_stays_hydrostatic(cpu):
-    """tests/test_numerics_presets.py's still tank with the lagged scheme at the preset's C = 0.3:
-    1 s, the probes within 1 % of rho0 g (H - z), the surface within 0.1 dx."""
-    check_still_tank(["time.scheme=symplectic1"])
+def test_two_sweep_scheme_still_tank_stays_hydrostatic(cpu):
+    """tests/test_numerics_presets.py's still tank with the two-sweep scheme at C = 0.3: 1 s, the
+    probes within 1 % of rho0 g (H - z), the surface within 0.1 dx."""
+    check_still_tank(TWO_SWEEP)
 
 
 @pytest.mark.slow

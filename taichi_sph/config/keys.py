@@ -190,7 +190,7 @@ PRESETS: dict[str, dict[tuple[str, str], Any]] = {
         ("boundary", "tank_ghost_pressure"): "copy",
     },
     "accurate": {
-        ("time", "scheme"): "symplectic", ("time", "cfl"): 0.3, ("time", "shepard_every"): 0,
+        ("time", "scheme"): "symplectic1", ("time", "cfl"): 0.4, ("time", "shepard_every"): 0,
         ("fluid", "delta_sph"): 0.1, ("fluid", "density_diffusion"): "fourtakas",
         ("fluid", "artificial_viscosity"): 0.0, ("fluid", "riemann_dissipation"): 100.0,
         ("boundary", "plate_ghost_velocity"): "mirror", ("boundary", "plate_ghost_pressure"): "riemann",

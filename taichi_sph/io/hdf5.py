@@ -288,6 +288,15 @@ def read_run(path: str | Path) -> RunFile:
                        frame_keys=sorted(f["frames"]) if "frames" in f else [])
 
 
+def same_scene_values(recorded: dict, scene) -> bool:
+    """Do a run file's scene values (RunFile.scene_values) agree with `scene`'s resolved values
+    ("section.key"): what a preset or a default set, not only the text? Keys the file lacks
+    were added since it was written and are not compared (a new key's default keeps the old
+    behaviour)."""
+    values = {k: _plain(_attr(v)) for k, v in scene.flat().items()}
+    return all(values.get(k) == v for k, v in recorded.items() if k != "source")
+
+
 def _plain(v):
     if isinstance(v, np.ndarray):
         return v.tolist()

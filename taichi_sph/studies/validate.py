@@ -53,7 +53,7 @@ import numpy as np
 from taichi_sph import __version__
 from taichi_sph.config import scene as scene_mod
 from taichi_sph.errors import EXIT_INTERRUPTED, OutputError, UsageError
-from taichi_sph.io.hdf5 import RunFile, read_run
+from taichi_sph.io.hdf5 import RunFile, read_run, same_scene_values
 from taichi_sph.platform import awake, backend
 from taichi_sph.studies import cases, hard_cases
 from taichi_sph.studies.tables import markdown_table
@@ -277,8 +277,9 @@ class Runner:
 
     def _kept(self, path: Path, s: scene_mod.Scene, case: SceneRun) -> RunResult | None:
         """An earlier validate's complete run file at `path` with the same scene text, overrides,
-        backend, precision and package version, or None. Its wall time is the run loop's, as the
-        file records it (compilation not included)."""
+        resolved scene values (a preset's keys change with the code, not with the text), backend,
+        precision and package version, or None. Its wall time is the run loop's, as the file
+        records it (compilation not included)."""
         if not path.is_file():
             return None
         try:
@@ -288,7 +289,8 @@ class Runner:
         a = f.attrs
         same = (a.get("status") == "complete" and f.scene_text == s.text and a.get("arch") == self.arch
                 and int(a.get("fp", 0)) == self.fp and a.get("version") == __version__
-                and json.loads(a.get("overrides", "[]")) == case.overrides())
+                and json.loads(a.get("overrides", "[]")) == case.overrides()
+                and same_scene_values(f.scene_values, s))
         return RunResult(scene=s, file=f, wall_s=float(a.get("wall_time", math.nan))) if same else None
 
 
