@@ -8,6 +8,9 @@ import math
 import pytest
 
 from taichi_sph import cli
+from taichi_sph.config import scene
+from taichi_sph.config.keys import PRESETS
+from taichi_sph.io.hdf5 import _attr, _plain, same_scene_values
 from taichi_sph.studies import validate
 from taichi_sph.studies.validate import AtLeast, AtMost, Between, Check, Within
 
@@ -142,3 +145,25 @@ def test_a_run_kept_in_the_runs_folder_is_read_again(tmp_path, capsys):
     second = json.loads(capsys.readouterr().out)
     assert [r["kept"] for r in first["runs"]] == [False] and [r["kept"] for r in second["runs"]] == [True]
     assert second["rows"][0]["value"] == first["rows"][0]["value"]
+
+
+def test_a_kept_run_is_made_again_when_its_preset_changed_in_the_code(tmp_path, capsys, monkeypatch):
+    """The scene's text and overrides name a preset; what the preset sets lives in the code, so a
+    kept run must also agree in its resolved values (a preset's scheme changed, fb958f0)."""
+    argv = ("validate", "--level", "quick", "--only", "piston plateau / theory (seed)", "--runs", str(tmp_path),
+            "--json")
+    assert main(*argv) == 0
+    capsys.readouterr()
+    monkeypatch.setitem(PRESETS["seed"], ("time", "shepard_every"), 20)
+    assert main(*argv) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert [r["kept"] for r in again["runs"]] == [False]
+
+
+def test_scene_values_compare_the_keys_a_run_file_recorded():
+    s = scene.load("piston2d")
+    recorded = {k: _plain(_attr(v)) for k, v in s.flat().items()}
+    assert same_scene_values({**recorded, "source": "elsewhere.toml"}, s)  # where it was loaded from: not a value
+    assert same_scene_values({k: v for k, v in recorded.items() if k != "fluid.mixture"}, s)  # a key added since
+    assert not same_scene_values({**recorded, "time.scheme": "symplectic"}, s)
+    assert not same_scene_values({**recorded, "resolution.dx": recorded["resolution.dx"] * 2}, s)
