@@ -372,15 +372,17 @@ def test_3d_views_from_above_and_from_the_side():
     sim = simulation(tiny_3d_scene())
     with Renderer(sim, FrameOptions(size=SMALL, mode="particles")) as r:
         cx, cy = r.layout.plot.x0 + r.layout.plot.width // 2, SMALL[1] - (r.layout.plot.y0 + r.layout.plot.height // 2)
-        # In two cold CI runs (never when reproduced by hand), lavapipe returned the first one
-        # or two 3D frames of a process without the plate's mesh; the view is judged on the
-        # first of four identical frames that has it, and a renderer that never draws the
-        # plate still fails.
+        # In cold CI runs (never when reproduced by hand), lavapipe returned the first 3D
+        # frames of a process without the plate's mesh: one or two frames twice, all four of
+        # four once (2026-12-21, the window at the centre all background). The view is judged
+        # on the first of up to sixteen identical frames that has it; a renderer that never
+        # draws the plate still fails.
         frames = []
-        for _ in range(4):
+        for _ in range(16):
             frames.append(r.render(camera="above"))
             if plate_covers(frames[-1], cx, cy) > 0.5:
                 break
+            time.sleep(0.1)  # a miss: give the driver a moment before the next frame
         above, side = frames[-1], r.render(camera="side")
     for image in (above, side):
         assert_not_blank(image)
