@@ -4,7 +4,9 @@ dx CI affords.
 The peak at the plate centre comes in the acoustic phase of the first half millisecond, before
 the relief from the plate's edges arrives (half the width over c0, 0.36 ms), so it hardly
 depends on dx: at dx = 0.02 it is the dx = 0.01 matrix's within 0.2 % (README, "Results at a
-glance"). Measured (2026-12-21, AMD EPYC, cpu f32, the solver of commit 7019555; plate2d with
+glance"). Measured (2026-12-21, AMD EPYC, cpu f32, the solver of commit 7019555, the accurate
+preset's row with its one-sweep scheme of commit fb958f0, the two-sweep scheme's 14.47 bar and
+26.16 bar before; plate2d with
 `--set resolution.dx=0.02 --set time.end=0.002 --set numerics.preset=P --set plate.velocity=V`),
 P2's peak over the experiment's (16.98 and 28.47 bar, taichi_sph/studies/reference/
 plate_peak_pressures.csv):
@@ -12,7 +14,7 @@ plate_peak_pressures.csv):
 | preset | V = 4 m/s | V = 7 m/s |
 |---|---|---|
 | seed | 19.76 bar, 1.164 | 35.85 bar, 1.259 |
-| accurate | 14.47 bar, 0.852 | 26.16 bar, 0.919 |
+| accurate | 14.60 bar, 0.860 | 26.73 bar, 0.939 |
 
 Each ratio must stay within 0.03 of its measured value (3 % of the peak, where a CPU's rounding
 moves it by 1e-7 and halving dx by 0.2 %), and within 30 % of the experiment.
@@ -27,7 +29,7 @@ from taichi_sph.config import scene
 from taichi_sph.sph.solver import Simulation
 from taichi_sph.studies.reference import load_reference
 
-MEASURED = {("seed", 4.0): 1.164, ("seed", 7.0): 1.259, ("accurate", 4.0): 0.852, ("accurate", 7.0): 0.919}
+MEASURED = {("seed", 4.0): 1.164, ("seed", 7.0): 1.259, ("accurate", 4.0): 0.860, ("accurate", 7.0): 0.939}
 ABOUT_MEASURED = 0.03  # of the ratio
 ABOUT_EXPERIMENT = 0.30
 

@@ -4,7 +4,8 @@ the accurate preset against the analytic anchors it was chosen on.
 Tolerances: the accurate preset's goals (docs/accuracy.md) where a coarse run can meet them
 (the piston's front peak at most 1.10 of rho0 c0 V (1 + 2V/c0) at both depths and its plateau
 within 2 %; a still tank within 1 %); for the coarse plate impact, bounds set from the measured
-figures with a margin (at dx = 0.04, 2026-12-15: acoustic mean 0.952, overshoot 1.037; the
+figures with a margin (at dx = 0.04: the one-sweep preset of fb958f0 0.943 and 1.065, 2026-12-21,
+`taichi-sph report --json`; the two-sweep preset before it 0.952 and 1.037, 2026-12-15; the
 seed's scheme 0.875 and 1.465).
 """
 
@@ -84,7 +85,9 @@ def piston_front(dx, velocity, extra=()):
 @pytest.mark.slow
 @pytest.mark.parametrize("dx", [0.04, 0.02])
 def test_accurate_piston_front_does_not_ring(cpu, dx):
-    # measured 2026-12-15: dx 0.04 1.03/1.03, dx 0.02 1.03/1.04 (the seed's scheme: 2.9 and 5.7 at dx 0.01)
+    # measured with the two-sweep preset, 2026-12-15: dx 0.04 1.03/1.03, dx 0.02 1.03/1.04; the
+    # one-sweep preset at C = 0.4, 2026-12-21: 1.016/1.014 and 1.015/1.020 (the seed's scheme: 2.9
+    # and 5.7 at dx 0.01)
     peak_upper, peak_lower, plateau = piston_front(dx, velocity=3.0)
     assert peak_upper <= 1.10 and peak_lower <= 1.10
     assert plateau == pytest.approx(1.0, abs=0.02)
@@ -96,8 +99,8 @@ def test_accurate_plate_impact_neither_rings_nor_sags(cpu):
     t, p = run_probes(Simulation(s), s.time.end)
     check = series.acoustic_check(t, p[:, [pr.name for pr in s.probes].index("P2")], s.fluid.rho0, s.c0,
                                   s.plate.velocity, s.plate.width / 2)
-    assert check.overshoot <= 1.10  # measured 1.037; the seed's scheme 1.465
-    assert check.ratio == pytest.approx(1.0, abs=0.07)  # measured 0.952; the seed's scheme 0.875
+    assert check.overshoot <= 1.10  # measured 1.065 (two sweeps 1.037); the seed's scheme 1.465
+    assert check.ratio == pytest.approx(1.0, abs=0.07)  # measured 0.943 (two sweeps 0.952); the seed's 0.875
 
 
 @pytest.mark.slow
