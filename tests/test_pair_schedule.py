@@ -86,3 +86,19 @@ def test_every_listed_pair_has_one_owner_first_in_its_row(cpu):
     assert owners and max(owners.values()) == 1
     assert int(lists.reach[None]) == reach
 
+
+
+@pytest.mark.parametrize("preset", ["seed", "accurate"])
+def test_packed_sorted_records_step_to_the_same_bits(cpu, preset):
+    """The CPU's sorted attributes as one record per slot (particles.Particles, `packed`) and
+    the GPU's one array per attribute hold the same numbers: a field placed at the wrong
+    offset or left out of the record changes the state after the first step."""
+    s = scene_mod.load(SCENES / "plate2d.toml", IMPACT + [f"numerics.preset={preset}"])
+    packed, separate = Simulation(s, packed=True), Simulation(s, packed=False)
+    advance(packed, 60)
+    advance(separate, 60)
+    a, b = packed.state(), separate.state()
+    assert packed.time == separate.time > 0
+    for key in ("position", "velocity", "density", "tag"):
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert np.abs(a["velocity"]).max() > 0.1  # the plate is in the water: the pairs did work

@@ -258,7 +258,7 @@ class FluidModel:
         return 2.0 * wall - p
 
     @ti.func
-    def pair_terms(self, k, j, x_ij, r2, ui, inv_rho_i, p_i):
+    def pair_terms(self, k, j, x_ij, r2, ui, rho_i, inv_rho_i, p_i):
         """Pair (i = slot k, j)'s terms, before the factor m: continuity f u_ij . x_ij and
         momentum for i, and the delta-SPH sums of i and of j. For j the continuity term is
         the same and the momentum term its opposite."""
@@ -273,25 +273,25 @@ class FluidModel:
             approach = u_ij.dot(x_ij)
             if approach < 0.0:
                 mu = self.h * approach / (r2 + self.eta2)
-                rho_bar = 0.5 * (self.p.density_s[k] + self.p.density_s[j])
+                rho_bar = 0.5 * (rho_i + self.p.density_s[j])
                 momentum += (self.acoustic.viscosity_speed[None] * mu / rho_bar * f) * x_ij
         diffusion_i = 0.0
         diffusion_j = 0.0
         if ti.static(self.riemann_eta > 0):  # Eq. 10.6: dissipation in compression only
-            if r2 > 0.0:
-                jump = -u_ij.dot(x_ij) / ti.sqrt(r2)  # u_L - u_R along the line from i to j
-                if jump > 0.0:
-                    skip = False  # a Riemann wall already solves the pair with its ghost
-                    if ti.static(self.riemann_plate):
-                        skip = self.p.tag_s[j] >= PLATE_GHOST
-                    if ti.static(self.riemann_tank):
-                        skip = skip or self.p.tag_s[j] == TANK_GHOST
-                    if not skip:
-                        beta = ti.min(self.riemann_eta * jump, self.acoustic.c0[None])
-                        rho_bar = 0.5 * (self.p.density_s[k] + self.p.density_s[j])
-                        momentum -= (beta * rho_bar * jump * inv_rho_i * inv_rho_j * f) * x_ij
+            # written without branches: whether a pair compresses is a coin toss for the
+            # CPU's branch predictor, and a mispredicted branch costs more than the term
+            jump = -u_ij.dot(x_ij) / ti.sqrt(r2)  # u_L - u_R along the line from i to j
+            compression = ti.max(jump, 0.0)
+            skip = r2 <= 0.0  # (coincident particles: no direction)
+            if ti.static(self.riemann_plate):  # a Riemann wall already solves the pair with its ghost
+                skip = skip or self.p.tag_s[j] >= PLATE_GHOST
+            if ti.static(self.riemann_tank):
+                skip = skip or self.p.tag_s[j] == TANK_GHOST
+            beta = ti.min(self.riemann_eta * compression, self.acoustic.c0[None])
+            rho_bar = 0.5 * (rho_i + self.p.density_s[j])
+            momentum -= ti.select(skip, 0.0, beta * rho_bar * compression * inv_rho_i * inv_rho_j * f) * x_ij
         if ti.static(self.diffusive):  # Eq. 10.2, delta-SPH
-            gap = self.p.density_s[j] - self.p.density_s[k]
+            gap = self.p.density_s[j] - rho_i
             if ti.static(self.hydrostatic_diffusion):  # Eq. 10.5: fluid pairs, less the still tank's gap
                 gap -= self.acoustic.hydrostatic_gradient[None] * x_ij[self.dim - 1]
                 if self.p.tag_s[j] != FLUID:
@@ -400,14 +400,15 @@ class FluidModel:
         """Fluid slot k's sums over its whole list; or, with `owned`, over its owned pairs,
         each pair's mirror term added to the fluid neighbour's sums (plain stores: see the
         module)."""
-        acc = ti.Struct(ui=self.p.velocity_s[k], inv_rho_i=self.p.inv_density_s[k], p_i=self.p.pressure_s[k],
-                        continuity=0.0, momentum=ti.Vector.zero(self.p.real, self.dim), diffusion=0.0)
+        acc = ti.Struct(ui=self.p.velocity_s[k], rho_i=self.p.density_s[k], inv_rho_i=self.p.inv_density_s[k],
+                        p_i=self.p.pressure_s[k], continuity=0.0, momentum=ti.Vector.zero(self.p.real, self.dim),
+                        diffusion=0.0)
         self.for_each_neighbour(k, lo, hi, owned, self.add_rate_terms, acc)
         return acc.continuity, acc.momentum, acc.diffusion
 
     @ti.func
     def add_rate_terms(self, k, j, x_ij, r2, owned: ti.template(), acc: ti.template()):
-        c, a, d_i, d_j = self.pair_terms(k, j, x_ij, r2, acc.ui, acc.inv_rho_i, acc.p_i)
+        c, a, d_i, d_j = self.pair_terms(k, j, x_ij, r2, acc.ui, acc.rho_i, acc.inv_rho_i, acc.p_i)
         acc.continuity += c
         acc.momentum += a
         acc.diffusion += d_i

@@ -1,4 +1,4 @@
-"""Particle storage: struct-of-arrays Taichi fields, sized once.
+"""Particle storage: Taichi fields, sized once.
 
 Two orders live side by side:
 
@@ -9,7 +9,10 @@ Two orders live side by side:
   attributes gathered cell by cell each step (suffix `_s`), so the pair loop reads
   neighbours that sit together in memory. Pressure exists only in this order: it is a
   function of density (Tait), so it is computed once per step at the gather and never
-  stored in slot order. Ghosts not wanted until the next build sit at PARKED.
+  stored in slot order. Ghosts not wanted until the next build sit at PARKED. With
+  `packed` (the CPU backend) a slot's sorted attributes form one record, so a pair reads
+  its neighbour from one cache line (2-3 % off the step, docs/performance.md); without it
+  (GPU backends) each attribute is an array of its own, which a warp reads coalesced.
 
 Tags say what a slot holds: fluid, a retired fluid particle (left the domain), a ghost of
 the tank, or a ghost of plate face f (PLATE_GHOST + f, faces numbered 2*axis + side).
@@ -34,7 +37,7 @@ def key_stride(dim: int) -> int:
 
 @ti.data_oriented
 class Particles:
-    def __init__(self, dim: int, n_fluid: int, ghost_capacity: int, real):
+    def __init__(self, dim: int, n_fluid: int, ghost_capacity: int, real, packed: bool = False):
         self.dim = dim
         self.n_fluid = n_fluid
         self.ghost_capacity = ghost_capacity
@@ -54,12 +57,19 @@ class Particles:
         self.density_rate = ti.field(real, n_fluid)
         self.acceleration = vec.field(shape=n_fluid)
         # sorted order
-        self.position_s = vec.field(shape=cap)
-        self.velocity_s = vec.field(shape=cap)
-        self.density_s = ti.field(real, cap)
-        self.inv_density_s = ti.field(real, cap)  # the pair loops multiply: no division per pair
-        self.pressure_s = ti.field(real, cap)
-        self.tag_s = ti.field(ti.i32, cap)
+        self.position_s = vec.field()
+        self.velocity_s = vec.field()
+        self.inv_density_s = ti.field(real)  # the pair loops multiply: no division per pair
+        self.pressure_s = ti.field(real)
+        self.density_s = ti.field(real)
+        self.tag_s = ti.field(ti.i32)
+        sorted_fields = (self.position_s, self.velocity_s, self.inv_density_s, self.pressure_s, self.density_s,
+                         self.tag_s)
+        if packed:  # one record per slot (32 bytes in 2D, f32): a neighbour is one cache line
+            ti.root.dense(ti.i, cap).place(*sorted_fields)
+        else:  # one array per attribute: a GPU warp's neighbouring slots read neighbouring words
+            for f in sorted_fields:
+                ti.root.dense(ti.i, cap).place(f)
 
         self.ghost_count = ti.field(ti.i32, ())  # may exceed ghost_capacity: then the step is refused
         self.retired_count = ti.field(ti.i32, ())

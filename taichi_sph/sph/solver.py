@@ -122,7 +122,8 @@ class Simulation:
     `step()` advances one time step; `run(until)` many. Call backend.init() first.
     """
 
-    def __init__(self, scene, ghost_capacity: int | None = None, grid_reach: int = 2, schedule: str | None = None):
+    def __init__(self, scene, ghost_capacity: int | None = None, grid_reach: int = 2, schedule: str | None = None,
+                 packed: bool | None = None):
         self.backend = backend.current()
         self.scene = scene
         self.dim = scene.dim
@@ -130,7 +131,9 @@ class Simulation:
         self.np_real = np.float32 if self.backend.fp == 32 else np.float64
 
         cap = ghost_capacity if ghost_capacity is not None else ghost_capacity_for(scene)
-        self.particles = Particles(scene.dim, scene.n_fluid, cap, self.real)
+        # the sorted attributes as one record per slot on a CPU, an array each on a GPU (particles.py)
+        packed = not self.backend.is_gpu if packed is None else packed
+        self.particles = Particles(scene.dim, scene.n_fluid, cap, self.real, packed=packed)
         support = 2.0 * scene.h
         self.skin = scene.skin
         lower = (-support,) * scene.dim

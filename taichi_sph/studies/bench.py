@@ -256,6 +256,9 @@ def _split_run(sim, s, steps: int) -> tuple[dict[str, float], float, float]:
     import taichi as ti
 
     phase = defaultdict(float)
+    # the transfers' kernels compile on their first call: compile them before timing them
+    sim.take_probe_rows()
+    sim.frame()
 
     def timer(name, seconds):
         phase[name] += seconds
