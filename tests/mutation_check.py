@@ -99,7 +99,8 @@ MUTATIONS = (
              (Edit(FLUID, "gap -= self.acoustic.hydrostatic_gradient[None]",
                    "gap += self.acoustic.hydrostatic_gradient[None]"),)),
     Mutation("riemann-dissipation-sign", "Riemann dissipation: beta rho_bar (u_L - u_R) added with the opposite sign",
-             (Edit(FLUID, "momentum -= ti.select(skip, 0.0, beta * rho_bar", "momentum += ti.select(skip, 0.0, beta * rho_bar"),)),
+             (Edit(FLUID, "momentum -= ti.select(skip, 0.0, beta * rho_bar",
+                   "momentum += ti.select(skip, 0.0, beta * rho_bar"),)),
     Mutation("riemann-wall-sign", "Riemann wall: p* = p - rho c0 w in place of p + rho c0 w (plate and tank)",
              (Edit(FLUID, "wall = p + rho * ", "wall = p - rho * "),)),
     # the ti.funcs only (the text before each numpy twin makes the pattern unique)
