@@ -2,21 +2,19 @@
 (config/keys.py): the water inside the tank, the resolution against the water and the plate,
 the sound speed, the plate's travel, the scheme's combinations, the probes, the air region and
 the bubbly mixture. `check_geometry` runs them in order once a Scene is built (config/scene.py:
-from_dict); each raises SceneError naming the key, the value and what was expected.
+from_dict); each raises SceneError naming the key, the value and what was expected. The checks
+read the Scene (config/scene_model.py), never the loader that calls them.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from taichi_sph.config.keys import Probe
+from taichi_sph.config.scene_model import Scene
 from taichi_sph.errors import SceneError
-
-if TYPE_CHECKING:
-    from taichi_sph.config.scene import Scene
 
 # Particle slots are indexed by Taichi i32 fields (sph/particles.py), so no scene may hold more.
 MAX_PARTICLES = 2 ** 31 - 1

@@ -1,4 +1,8 @@
-"""Scene files: TOML -> validated, typed `Scene`, and the quantities derived from it.
+"""Scene files: TOML -> a validated, typed `Scene`.
+
+The Scene and the quantities derived from it are config/scene_model.py's, re-exported here
+(config.scene.Scene, VelocityTable, brennen_sound_speed): this module reads, coerces and checks
+(config/checks.py) the values, and builds the Scene from them.
 
 A scene is a TOML file with the sections below. Every key is declared once, in the key table
 (config/keys.py), with its type, its default, its physical range and what it means; loading
@@ -31,288 +35,21 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import functools
 import math
 import reprlib
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from taichi_sph.config import catalogue, checks
-from taichi_sph.config.keys import (  # the key table; names re-exported as config.scene.X
-    _MISSING,
-    OPTIONAL_SECTIONS,
-    PRESETS,
-    SECTIONS,
-    Air,
-    Boundary,
-    Fluid,
-    Limits,
-    Numerics,
-    Output,
-    Plate,
-    Probe,
-    Resolution,
-    SceneInfo,
-    Tank,
-    Time,
-)
+from taichi_sph.config.keys import _MISSING, OPTIONAL_SECTIONS, PRESETS, SECTIONS, Probe
+from taichi_sph.config.scene_model import Scene, VelocityTable
+from taichi_sph.config.scene_model import brennen_sound_speed as brennen_sound_speed
 from taichi_sph.config.tomlcompat import tomllib
 from taichi_sph.errors import SceneError
 
-
-def brennen_sound_speed(alpha: float, p: float, k: float = 1.0, rho_liquid: float = 1000.0,
-                        rho_gas: float = 1.2) -> float:
-    """Sound speed of a bubbly mixture (Brennen 1995): 1/c^2 = alpha/(k p) (rho_l (1-alpha) + rho_g alpha)."""
-    if alpha <= 0:
-        return math.inf
-    return math.sqrt(k * p / (alpha * (rho_liquid * (1 - alpha) + rho_gas * alpha)))
-
-
-@dataclass(frozen=True)
-class VelocityTable:
-    """A downward plate velocity against time, interpolated linearly; constant beyond its ends."""
-    time: np.ndarray
-    velocity: np.ndarray
-
-    def at(self, t: float) -> float:
-        return float(np.interp(t, self.time, self.velocity))
-
-    def displacement(self, t: float) -> float:
-        """Downward travel since t = 0: the exact integral of the piecewise-linear velocity."""
-        ts = np.concatenate(([0.0], self.time[(self.time > 0) & (self.time < t)], [t]))
-        vs = np.interp(ts, self.time, self.velocity)
-        return float(np.sum(0.5 * (vs[1:] + vs[:-1]) * np.diff(ts)))
-
-
-@dataclass(frozen=True)
-class Scene:
-    """A validated scene and its derived quantities. Build it with `load` or `from_dict`."""
-    info: SceneInfo
-    tank: Tank
-    resolution: Resolution
-    fluid: Fluid
-    plate: Plate | None
-    time: Time
-    boundary: Boundary
-    limits: Limits
-    output: Output
-    probes: tuple[Probe, ...]
-    numerics: Numerics = Numerics()
-    air: Air | None = None
-    text: str = ""
-    source: str = "<scene>"
-    velocity_table: VelocityTable | None = None
-
-    # -- derived quantities ------------------------------------------------------------
-    @property
-    def dim(self) -> int:
-        return self.info.dim
-
-    @property
-    def h(self) -> float:
-        """Smoothing length; the Wendland kernel's support radius is 2h."""
-        return self.resolution.h_over_dx * self.resolution.dx
-
-    @property
-    def skin(self) -> float:
-        """Neighbour-list skin (m): lists reach 2h + skin."""
-        return self.resolution.skin_over_dx * self.resolution.dx
-
-    @property
-    def c0(self) -> float:
-        if isinstance(self.fluid.c0, str):
-            c = brennen_sound_speed(self.fluid.aeration, self.fluid.mixture_pressure, self.fluid.polytropic_k,
-                                    self.fluid.rho0, self.fluid.gas_density)
-            return self.fluid.water_sound_speed if math.isinf(c) else c
-        return float(self.fluid.c0)
-
-    @property
-    def tank_extent(self) -> tuple[float, ...]:
-        """Horizontal tank sizes (x) or (x, y)."""
-        return (self.tank.length,) if self.dim == 2 else (self.tank.length, self.tank.width)
-
-    @property
-    def water_extent(self) -> tuple[float, ...]:
-        """Horizontal sizes of the still water (x) or (x, y), from the walls at 0: the tank's
-        unless tank.water_length (and water_width) leave dry floor."""
-        length = self.tank.water_length if self.tank.water_length is not None else self.tank.length
-        if self.dim == 2:
-            return (length,)
-        return (length, self.tank.water_width if self.tank.water_width is not None else self.tank.width)
-
-    @property
-    def has_dry_floor(self) -> bool:
-        """Whether the still water leaves part of the floor dry (a dam break)."""
-        return any(w < e for w, e in zip(self.water_extent, self.tank_extent))
-
-    @property
-    def lattice_counts(self) -> tuple[int, ...]:
-        """Fluid particles along each axis of the initial block."""
-        sizes = self.water_extent + (self.tank.water_depth,)
-        return tuple(max(1, round(s / self.resolution.dx)) for s in sizes)
-
-    @property
-    def lattice_spacing(self) -> tuple[float, ...]:
-        """Per-axis spacing: each length divided by its rounded particle count (= dx when it divides)."""
-        sizes = self.water_extent + (self.tank.water_depth,)
-        return tuple(s / n for s, n in zip(sizes, self.lattice_counts))
-
-    @functools.cached_property
-    def n_water(self) -> int:
-        return len(self.fluid_lattice())
-
-    @functools.cached_property
-    def n_fluid(self) -> int:
-        """Every particle of the fluid phases: the water's, then the air's (slots n_water on)."""
-        return self.n_water + (len(self.air_lattice()) if self.air is not None else 0)
-
-    @property
-    def water_base(self) -> float:
-        """Height of the water's bottom: the floor, or the top of an air layer beneath it."""
-        return self.air.layer if self.air is not None and self.air.side == "below" else 0.0
-
-    @property
-    def water_surface(self) -> float:
-        """Height of the still surface (tank.water_depth above the water's base)."""
-        return self.water_base + self.tank.water_depth if self.water_base else self.tank.water_depth
-
-    def air_box(self) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper corners of the initial air region (scene with [air])."""
-        assert self.air is not None
-        a = self.air
-        centre = np.array(self.plate_centre if self.plate is not None else tuple(e / 2 for e in self.tank_extent))
-        half = np.array(self.tank_extent) / 2 if a.width is None else np.full(self.dim - 1, a.width / 2)
-        lo = np.append(np.maximum(centre - half, 0.0), 0.0 if a.side == "below" else self.water_surface)
-        hi = np.append(np.minimum(centre + half, self.tank_extent), a.layer if a.side == "below"
-                       else self.water_surface + a.layer)
-        return lo, hi
-
-    def air_lattice(self) -> np.ndarray:
-        """Initial air positions, (n_air, dim): the air box on a lattice of spacing dx (x fastest),
-        less the sites within dx/2 of the plate."""
-        lo, hi = self.air_box()
-        counts = [max(1, round((b - a) / self.resolution.dx)) for a, b in zip(lo, hi)]
-        axes = [a + (np.arange(n) + 0.5) * (b - a) / n for a, b, n in zip(lo, hi, counts)]
-        grids = np.meshgrid(*axes, indexing="ij")
-        pos = np.stack([g.ravel(order="F") for g in grids], axis=1)
-        if self.plate is not None:
-            centre = np.array(self.plate_centre + (self.plate_bottom0 + self.plate.thickness / 2,))
-            reach = np.array(self.plate_half_size) + self.resolution.dx / 2
-            pos = pos[~np.all(np.abs(pos - centre) < reach, axis=1)]
-        return pos
-
-    @property
-    def air_particle_mass(self) -> float:
-        """Each air particle's mass: rho0_air times its lattice cell."""
-        lo, hi = self.air_box()
-        counts = [max(1, round((b - a) / self.resolution.dx)) for a, b in zip(lo, hi)]
-        return self.air.rho0 * float(np.prod([(b - a) / n for a, b, n in zip(lo, hi, counts)]))
-
-    @property
-    def particle_mass(self) -> float:
-        """rho0 times the lattice cell; a bubbly mixture's rho_m0 = (1 - alpha) rho0 + alpha rho_gas."""
-        f = self.fluid
-        rho = f.rho0
-        if f.mixture == "bubbly" and f.aeration > 0:
-            rho = (1.0 - f.aeration) * f.rho0 + f.aeration * f.gas_density
-        return rho * float(np.prod(self.lattice_spacing))
-
-    @property
-    def acoustic_dt(self) -> float:
-        """The time-step bound C h / c0 at rest (the CFL part of the limit)."""
-        return self.time.cfl * self.h / self.c0
-
-    @property
-    def plate_centre(self) -> tuple[float, ...]:
-        assert self.plate is not None
-        return self.plate.centre if self.plate.centre is not None else tuple(e / 2 for e in self.tank_extent)
-
-    @property
-    def plate_half_size(self) -> tuple[float, ...]:
-        """Half extents of the plate box along every axis, vertical last."""
-        assert self.plate is not None
-        horizontal = (self.plate.width,) if self.dim == 2 else (self.plate.width, self.plate.depth)
-        return tuple(s / 2 for s in horizontal) + (self.plate.thickness / 2,)
-
-    @property
-    def plate_bottom0(self) -> float:
-        assert self.plate is not None
-        return self.water_surface + self.plate.gap
-
-    @property
-    def largest_plate_speed(self) -> float:
-        """The largest downward plate speed the scene prescribes (m/s); 0 without a plate."""
-        if self.plate is None:
-            return 0.0
-        if self.velocity_table is not None:
-            return float(max(abs(v) for v in self.velocity_table.velocity))
-        return float(self.plate.velocity)
-
-    def plate_velocity(self, t: float) -> float:
-        """Downward plate speed at time t."""
-        if self.plate is None:
-            return 0.0
-        return self.velocity_table.at(t) if self.velocity_table is not None else self.plate.velocity
-
-    def plate_bottom(self, t: float) -> float:
-        """Height of the plate's bottom face at time t (exact for constant and tabulated speeds)."""
-        travel = (self.velocity_table.displacement(t) if self.velocity_table is not None
-                  else self.plate.velocity * t)
-        return self.plate_bottom0 - travel
-
-    def plate_map_offsets(self) -> list[np.ndarray]:
-        """Per horizontal axis, the map probes' offsets from the plate centre: the centres of
-        n equal strips across the bottom face (25 over 0.25 m puts probes at 0 and +-0.1 m)."""
-        return [(np.arange(n) + 0.5) * (2 * half / n) - half
-                for n, half in zip(self.output.plate_map, self.plate_half_size)]
-
-    def derived(self) -> dict[str, float]:
-        """Derived quantities, as recorded in the output file's attributes."""
-        return dict(h=self.h, particle_mass=self.particle_mass, c0=self.c0, acoustic_dt=self.acoustic_dt,
-                    n_fluid=self.n_fluid, support_radius=2 * self.h)
-
-    def flat(self) -> dict[str, Any]:
-        """All values as {"section.key": value} (probes as probes.<name>.<key>)."""
-        out: dict[str, Any] = {}
-        for section in SECTIONS:
-            obj = getattr(self, "info" if section == "scene" else section)
-            if obj is None:
-                continue
-            for f in dataclasses.fields(obj):
-                value = getattr(obj, f.name)
-                if value is not None:
-                    out[f"{section}.{f.name}"] = value
-        for p in self.probes:
-            out[f"probes.{p.name}.position"] = p.position
-            out[f"probes.{p.name}.on_plate"] = p.on_plate
-        return out
-
-    def fluid_lattice(self) -> np.ndarray:
-        """Initial fluid positions, (n_fluid, dim): a block of cells centred on the lattice, x fastest,
-        filling the still water's extent (water_extent: the whole floor unless tank.water_length
-        or water_width leave some dry) from the walls at 0 up to tank.water_depth (above the
-        water's base: the floor, or an air layer beneath it).
-
-        A submerged plate (negative gap) displaces the lattice sites within dx/2 of its box, so
-        that no particle starts inside it or closer to a face than the lattice spacing allows."""
-        axes = [(np.arange(n) + 0.5) * s for n, s in zip(self.lattice_counts, self.lattice_spacing)]
-        grids = np.meshgrid(*axes, indexing="ij")
-        pos = np.stack([g.ravel(order="F") for g in grids], axis=1)
-        if self.water_base:  # the column stands on an air layer (the gas piston)
-            pos[:, -1] += self.water_base
-        if self.plate is not None and self.plate.gap < 0:
-            centre = np.array(self.plate_centre + (self.plate_bottom0 + self.plate.thickness / 2,))
-            reach = np.array(self.plate_half_size) + self.resolution.dx / 2
-            pos = pos[~np.all(np.abs(pos - centre) < reach, axis=1)]
-        return pos
-
-
-
 # -- loading and validation ------------------------------------------------------------
-
 
 
 class _Abridged(reprlib.Repr):

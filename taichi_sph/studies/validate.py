@@ -2,9 +2,9 @@
 
 Each check is one row: what is measured, its goal, the value, met or missed, and the wall time
 of the runs it reads. The checks are a registry, CHECKS; each entry says which runs it reads
-(`cases`), how a value comes out of them (`measure`) and its goal. The built-in rows and their
-measures, built from the existing analysis, are in studies/validate_checks.py. Adding a row is
-one call:
+(`cases`), how a value comes out of them (`measure`) and its goal (a row's types are
+studies/validate_types.py's, re-exported here). The built-in rows and their measures, built
+from the existing analysis, are in studies/validate_checks.py. Adding a row is one call:
 
     from taichi_sph.studies.validate import Check, SceneRun, Within, register
     from taichi_sph.studies.validate_checks import study_measure
@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import contextlib
 import fnmatch
-import hashlib
 import json
 import math
 import os
@@ -42,143 +41,35 @@ import subprocess
 import sys
 import tempfile
 import time as clock
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from taichi_sph import __version__
 from taichi_sph.config import scene as scene_mod
 from taichi_sph.errors import EXIT_INTERRUPTED, OutputError, UsageError
-from taichi_sph.io.hdf5 import RunFile, read_run, same_scene_values
+from taichi_sph.io.hdf5 import read_run, same_scene_values
 from taichi_sph.platform import awake, backend
-from taichi_sph.studies import cases, hard_cases
+from taichi_sph.studies import hard_cases
 from taichi_sph.studies.tables import markdown_table
-from taichi_sph.units import PERCENT
+from taichi_sph.studies.validate_types import (  # noqa: F401 (the goals re-exported, for rows added elsewhere)
+    AtLeast,
+    AtMost,
+    Between,
+    Check,
+    Goal,
+    HardCaseRun,
+    RunResult,
+    RunSpec,
+    SceneRun,
+    Within,
+)
+
+# --------------------------------------------------------------------------- the registry
 
 LEVELS = ("quick", "full")
-
-# --------------------------------------------------------------------------- goals
-
-
-@dataclass(frozen=True)
-class Within:
-    """|value - target| <= tolerance * |target|."""
-
-    target: float
-    tolerance: float
-
-    def met(self, value: float) -> bool:
-        return abs(value - self.target) <= self.tolerance * abs(self.target) * (1 + 1e-12)  # 1.05 is within 5 %
-
-    def __str__(self) -> str:
-        return f"within {self.tolerance * PERCENT:g} % of {self.target:.4g}"
-
-
-@dataclass(frozen=True)
-class AtMost:
-    limit: float
-
-    def met(self, value: float) -> bool:
-        return value <= self.limit
-
-    def __str__(self) -> str:
-        return f"at most {self.limit:.4g}"
-
-
-@dataclass(frozen=True)
-class AtLeast:
-    limit: float
-
-    def met(self, value: float) -> bool:
-        return value >= self.limit
-
-    def __str__(self) -> str:
-        return f"at least {self.limit:.4g}"
-
-
-@dataclass(frozen=True)
-class Between:
-    low: float
-    high: float
-
-    def met(self, value: float) -> bool:
-        return self.low <= value <= self.high
-
-    def __str__(self) -> str:
-        return f"between {self.low:.4g} and {self.high:.4g}"
-
-
-Goal = Within | AtMost | AtLeast | Between
-
-
-# --------------------------------------------------------------------------- runs
-
-
-@dataclass(frozen=True)
-class SceneRun(cases.Case):
-    """A shipped scene (or .toml path) with `settings` (KEY=VALUE, as `--set`), run to a file."""
-
-    scene: str
-    settings: tuple[str, ...] = ()
-
-    def overrides(self) -> list[str]:
-        return list(self.settings)
-
-    @property
-    def name(self) -> str:
-        """scene_<hash of the settings>: the run file's stem (the runs table lists the settings)."""
-        digest = hashlib.sha1("\n".join(self.settings).encode()).hexdigest()[:8]
-        return f"{Path(self.scene).stem}_{digest}"
-
-
-@dataclass(frozen=True)
-class HardCaseRun:
-    """A case of studies.hard_cases (its name) at spacing dx (None: its scene's)."""
-
-    case: str
-    dx: float | None = None
-
-    @property
-    def stem(self) -> str:
-        return f"hard_{self.case}" + (f"_dx{self.dx:g}" if self.dx is not None else "")
-
-
-@dataclass
-class RunResult:
-    """A SceneRun once run: its validated Scene, the run file read back, its wall time (s,
-    compilation included) and its status."""
-
-    scene: scene_mod.Scene
-    file: RunFile
-    wall_s: float
-
-    @property
-    def status(self) -> str:
-        return str(self.file.attrs.get("status"))
-
-    def probe(self, name: str) -> np.ndarray:
-        return self.file.probes[name]
-
-
-RunSpec = SceneRun | HardCaseRun
-
-
-@dataclass(frozen=True)
-class Check:
-    """One row of the validation (see the module's docstring)."""
-
-    name: str
-    level: str
-    cases: tuple[RunSpec, ...]
-    measure: Callable[..., float]
-    goal: Goal | None
-    claim: str
-    unit: str = ""  # the value's unit in the table ("" for a ratio)
-
 
 CHECKS: list[Check] = []  # the registry: the built-in checks (validate_checks) first, then any registered later
 
@@ -193,7 +84,8 @@ def registry() -> list[Check]:
     if not _builtin_registered:
         _builtin_registered = True
         from taichi_sph.studies import validate_checks
-        validate_checks.register_builtin()
+        for check in validate_checks.builtin_checks():
+            register(check)
     return CHECKS
 
 

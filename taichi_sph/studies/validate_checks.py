@@ -1,8 +1,9 @@
 """The built-in checks of `taichi-sph validate` (studies/validate.py): the measures, small
 adapters from a run to the existing analysis (analysis.series and analysis.report,
-studies.study, studies.matrix_results, studies.hard_cases), and the rows, registered by
-register_builtin in the order they run. A new row is a `register(Check(...))` call here
-(validate.py's docstring says what a Check holds).
+studies.study, studies.matrix_results, studies.hard_cases), and the rows, listed by
+builtin_checks in the order they run (validate.registry() registers them). A new row is a
+`rows.append(Check(...))` in one of the _add_ functions here (validate.py's docstring says what
+a Check holds; the types are studies/validate_types.py's).
 
 quick: coarse, with the tests' tolerances (a few minutes on two cores); full: the docs'
 resolutions and goals (the 12-case matrix with both presets and S1 at dx = 0.00125 make it
@@ -19,7 +20,7 @@ from taichi_sph.analysis import dambreak, series
 from taichi_sph.analysis import report as run_report
 from taichi_sph.studies import cushion_cases, hard_cases, matrix_results, study, sweep
 from taichi_sph.studies.reference import load_reference, same_aeration
-from taichi_sph.studies.validate import (
+from taichi_sph.studies.validate_types import (
     AtLeast,
     AtMost,
     Between,
@@ -29,7 +30,6 @@ from taichi_sph.studies.validate import (
     RunResult,
     SceneRun,
     Within,
-    register,
 )
 from taichi_sph.units import MS_PER_S, PERCENT
 
@@ -164,61 +164,62 @@ NO_FRAMES = "output.frame_every=0"  # first and last frame only: the probe serie
 STILL_TANK = "still-tank-2s"
 
 
-def _register_piston(level: str, dx: float, plateau_tolerance: dict[str, float]) -> None:
+def _add_piston(rows: list[Check], level: str, dx: float, plateau_tolerance: dict[str, float]) -> None:
     """The study's piston (scene V and c0, study.CaseSpec): plateau = the plate probe's mean over
     the last three quarters of the run, the fronts' peaks at the fixed probes."""
     for preset in PRESETS:
         run = SceneRun("piston2d", (*study.CaseSpec("piston", dx, None, None, None, preset).overrides(), NO_FRAMES))
-        register(Check(f"piston plateau / theory ({preset})", level, (run,), study_measure("piston", "plateau"),
-                       Within(1.0, plateau_tolerance[preset]),
-                       "README, Scenes (p = rho0 c0 V (1 + 2V/c0)); tests/test_physics.py (5 %); "
-                       "docs/accuracy.md, error against wall time (accurate, dx = 0.01: -0.93 %)"))
-        register(Check(f"piston front speed / c0 ({preset})", level, (run,), front_speed_over_c0, Within(1.0, 0.05),
-                       "README, Scenes (front speed c0); tests/test_physics.py (5 %)"))
+        rows.append(Check(f"piston plateau / theory ({preset})", level, (run,), study_measure("piston", "plateau"),
+                          Within(1.0, plateau_tolerance[preset]),
+                          "README, Scenes (p = rho0 c0 V (1 + 2V/c0)); tests/test_physics.py (5 %); "
+                          "docs/accuracy.md, error against wall time (accurate, dx = 0.01: -0.93 %)"))
+        rows.append(Check(f"piston front speed / c0 ({preset})", level, (run,), front_speed_over_c0, Within(1.0, 0.05),
+                          "README, Scenes (front speed c0); tests/test_physics.py (5 %)"))
         if preset == "accurate":
             for probe in study.PISTON_FRONT_PROBES:
-                register(Check(f"piston front peak at {probe} / theory (accurate)", level, (run,),
-                               study_measure("piston", f"front {probe}"), AtMost(1.10),
-                               "docs/accuracy.md, goals for the accurate preset (front <= 1.10)"))
+                rows.append(Check(f"piston front peak at {probe} / theory (accurate)", level, (run,),
+                                  study_measure("piston", f"front {probe}"), AtMost(1.10),
+                                  "docs/accuracy.md, goals for the accurate preset (front <= 1.10)"))
 
 
-def _register_plate(level: str, runs: dict[str, SceneRun], goals: dict[str, tuple[Goal, Goal]], claim: str) -> None:
+def _add_plate(rows: list[Check], level: str, runs: dict[str, SceneRun], goals: dict[str, tuple[Goal, Goal]],
+               claim: str) -> None:
     for preset, run in runs.items():
         mean_goal, overshoot_goal = goals[preset]
-        register(Check(f"plate V = 4 pure: acoustic mean / theory at P2 ({preset})", level, (run,),
-                       acoustic("ratio"), mean_goal, claim))
-        register(Check(f"plate V = 4 pure: overshoot at P2 ({preset})", level, (run,), acoustic("overshoot"),
-                       overshoot_goal, claim))
+        rows.append(Check(f"plate V = 4 pure: acoustic mean / theory at P2 ({preset})", level, (run,),
+                          acoustic("ratio"), mean_goal, claim))
+        rows.append(Check(f"plate V = 4 pure: overshoot at P2 ({preset})", level, (run,), acoustic("overshoot"),
+                          overshoot_goal, claim))
 
 
-def _register_impulse(level: str, dx: float) -> None:
+def _add_impulse(rows: list[Check], level: str, dx: float) -> None:
     runs = tuple(SceneRun("plate2d", ("numerics.preset=accurate", f"resolution.dx={dx!r}", "plate.velocity=4.0",
                                       "fluid.aeration=0.0", f"fluid.c0={c0!r}", "time.end=0.003", NO_FRAMES))
                  for c0 in (200.0, 600.0, 1480.0))
-    register(Check("P2 impulse over c0 = 200, 600, 1480 m/s: max / min - 1 (accurate)", level, runs, impulse_spread,
-                   AtMost(0.10), "docs/accuracy.md, centre impulse over c0 within 10 %"))
+    rows.append(Check("P2 impulse over c0 = 200, 600, 1480 m/s: max / min - 1 (accurate)", level, runs, impulse_spread,
+                      AtMost(0.10), "docs/accuracy.md, centre impulse over c0 within 10 %"))
 
 
-def _register_still_tank(level: str, dx: float, claim: str) -> None:
+def _add_still_tank(rows: list[Check], level: str, dx: float, claim: str) -> None:
     run = HardCaseRun(STILL_TANK, dx)
-    register(Check("still tank 2 s: worst probe / rho0 g (H - z) - 1", level, (run,),
-                   hard_case_metric("worst_pressure_error"), Between(-0.10, 0.10), claim))
-    register(Check("still tank 2 s: surface drift (dx)", level, (run,), hard_case_metric("surface_drift_dx"),
-                   AtMost(0.1), claim))
-    register(Check("still tank 2 s: largest speed / sqrt(g H)", level, (run,),
-                   hard_case_metric("max_speed_over_sqrt_gh"), AtMost(0.005), claim))
+    rows.append(Check("still tank 2 s: worst probe / rho0 g (H - z) - 1", level, (run,),
+                      hard_case_metric("worst_pressure_error"), Between(-0.10, 0.10), claim))
+    rows.append(Check("still tank 2 s: surface drift (dx)", level, (run,), hard_case_metric("surface_drift_dx"),
+                      AtMost(0.1), claim))
+    rows.append(Check("still tank 2 s: largest speed / sqrt(g H)", level, (run,),
+                      hard_case_metric("max_speed_over_sqrt_gh"), AtMost(0.005), claim))
 
 
 MARTIN_MOYCE = ("tank.water_length=0.3", "tank.water_depth=0.6", "fluid.c0=50", "time.end=0.45")
 
 
-def _register_front(level: str, dx: float, goals: tuple[Goal, Goal], claim: str) -> None:
+def _add_front(rows: list[Check], level: str, dx: float, goals: tuple[Goal, Goal], claim: str) -> None:
     run = SceneRun("dambreak2d", (*MARTIN_MOYCE, f"resolution.dx={dx!r}"))
     their, own = goals
-    register(Check("dam-break front on Martin & Moyce's clock: worst relative error of Z", level, (run,),
-                   front_worst(aligned=True), their, claim))
-    register(Check("dam-break front on the run's own clock: worst relative error of Z", level, (run,),
-                   front_worst(aligned=False), own, claim))
+    rows.append(Check("dam-break front on Martin & Moyce's clock: worst relative error of Z", level, (run,),
+                      front_worst(aligned=True), their, claim))
+    rows.append(Check("dam-break front on the run's own clock: worst relative error of Z", level, (run,),
+                      front_worst(aligned=False), own, claim))
 
 
 def matrix_label(velocity: float, aeration: float, c0: float | None = None) -> str:
@@ -299,38 +300,38 @@ def p2_impulse_over_experiment(run: RunResult) -> float:
     return impulse.ratio_experiment
 
 
-def _register_experiment_rows(model: str, cases: list, runs: list[SceneRun], pure_goal: Goal | None,
-                              claim: str, aerated_goal: Goal | None = None) -> None:
+def _add_experiment_rows(rows: list[Check], model: str, cases: list, runs: list[SceneRun], pure_goal: Goal | None,
+                         claim: str, aerated_goal: Goal | None = None) -> None:
     """Each case's P2 peak (bar, recorded) and P2 / experiment (pure water against pure_goal,
     aerated against aerated_goal), then the mean |ln| over the cases; for the air, P2's impulse
     over the experiment's in pure water (within IMPULSE_GOAL)."""
     reference = load_reference()
     for case, run in zip(cases, runs, strict=True):
         c0 = None if model == "air" else case.c0
-        register(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 peak (bar)"), "full", (run,),
-                       p2_peak_bar, None, "README, Results at a glance", unit="bar"))
+        rows.append(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 peak (bar)"), "full", (run,),
+                          p2_peak_bar, None, "README, Results at a glance", unit="bar"))
         experiment = reference.peak(case.aeration, case.velocity, matrix_results.ACOUSTIC_PROBE)
         if experiment is not None and experiment.experiment_bar is not None:
             pure = same_aeration(case.aeration, 0.0)
-            register(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 peak / experiment"), "full",
-                           (run,), p2_over_experiment, pure_goal if pure else aerated_goal, claim))
+            rows.append(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 peak / experiment"), "full",
+                              (run,), p2_over_experiment, pure_goal if pure else aerated_goal, claim))
             if model == "air" and pure:
-                register(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 impulse / experiment"),
-                               "full", (run,), p2_impulse_over_experiment, IMPULSE_GOAL,
-                               "docs/air.md (goal +-20 %; a lower bound where the pulse outlasts the impact "
-                               "window)"))
+                rows.append(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 impulse / experiment"),
+                                  "full", (run,), p2_impulse_over_experiment, IMPULSE_GOAL,
+                                  "docs/air.md (goal +-20 %; a lower bound where the pulse outlasts the impact "
+                                  "window)"))
         if model in SHAPE_MODELS:
-            register(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 rise time (ms)"), "full", (run,),
-                           p2_rise_time_ms, None, "docs/air.md, what the air changes", unit="ms"))
-            register(Check(matrix_row(model, case.velocity, case.aeration, c0, "edge / centre peak"), "full", (run,),
-                           edge_over_centre, None, "docs/air.md, what the air changes (the experiment's edges "
-                           "reach the centre in 7 of 8 aerated cases)"))
-    register(Check(mean_log_ratio_row(model), "full", tuple(runs), mean_log_ratio,
-                   AtMost(MEAN_LOG_GOAL) if model == "air" else None,
-                   "README, Results at a glance" + ("; docs/air.md (goal 0.15)" if model == "air" else "")))
+            rows.append(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 rise time (ms)"), "full", (run,),
+                              p2_rise_time_ms, None, "docs/air.md, what the air changes", unit="ms"))
+            rows.append(Check(matrix_row(model, case.velocity, case.aeration, c0, "edge / centre peak"), "full", (run,),
+                              edge_over_centre, None, "docs/air.md, what the air changes (the experiment's edges "
+                              "reach the centre in 7 of 8 aerated cases)"))
+    rows.append(Check(mean_log_ratio_row(model), "full", tuple(runs), mean_log_ratio,
+                      AtMost(MEAN_LOG_GOAL) if model == "air" else None,
+                      "README, Results at a glance" + ("; docs/air.md (goal 0.15)" if model == "air" else "")))
 
 
-def _register_matrix(dx: float) -> dict[str, SceneRun]:
+def _add_matrix(rows: list[Check], dx: float) -> dict[str, SceneRun]:
     """The 12-case matrix with each preset; returns the V = 4 pure-water run of each preset."""
     v4_pure = {}
     goal_count = matrix_goal_count()
@@ -339,17 +340,17 @@ def _register_matrix(dx: float) -> dict[str, SceneRun]:
         runs = [SceneRun("plate2d", (f"numerics.preset={preset}", f"resolution.dx={dx!r}", *case.overrides()))
                 for case in cases]
         v4_pure[preset] = next(r for c, r in zip(cases, runs) if c.velocity == 4.0 and same_aeration(c.aeration, 0))
-        _register_experiment_rows(preset, cases, runs, Within(1.0, matrix_results.PEAK_TOLERANCE),
-                                  "docs/reproduction.md, accuracy goals (pure water: 10 %)")
+        _add_experiment_rows(rows, preset, cases, runs, Within(1.0, matrix_results.PEAK_TOLERANCE),
+                             "docs/reproduction.md, accuracy goals (pure water: 10 %)")
         for water, chosen in (("pure water", [r for c, r in zip(cases, runs) if same_aeration(c.aeration, 0)]),
                               ("aerated", [r for c, r in zip(cases, runs) if not same_aeration(c.aeration, 0)])):
             for field_name in ("ratio", "overshoot"):
                 for end, pick in (("lowest", min), ("highest", max)):
-                    register(Check(acoustic_range_row(preset, field_name, water, end), "full", tuple(chosen),
-                                   acoustic_extreme(field_name, pick), None,
-                                   "README, Results at a glance; docs/reproduction.md, docs/accuracy.md"))
-        register(Check(f"matrix: matrix-report goals met, of {goal_count} ({preset})", "full", tuple(runs),
-                       matrix_goals_met, AtLeast(goal_count), "README, Results at a glance"))
+                    rows.append(Check(acoustic_range_row(preset, field_name, water, end), "full", tuple(chosen),
+                                      acoustic_extreme(field_name, pick), None,
+                                      "README, Results at a glance; docs/reproduction.md, docs/accuracy.md"))
+        rows.append(Check(f"matrix: matrix-report goals met, of {goal_count} ({preset})", "full", tuple(runs),
+                          matrix_goals_met, AtLeast(goal_count), "README, Results at a glance"))
     return v4_pure
 
 
@@ -371,16 +372,16 @@ def still_air_tank(run: RunResult) -> float:
     return float(run.probe(s.probes[0].name)[late].mean() / expected - 1.0)
 
 
-def _register_gas_piston(level: str, dx: float, impact_numbers: tuple[float, ...], peak: float, time: float,
-                         claim: str) -> None:
+def _add_gas_piston(rows: list[Check], level: str, dx: float, impact_numbers: tuple[float, ...], peak: float,
+                    time: float, claim: str) -> None:
     """The gas piston (scenes/gaspiston2d.toml, K = 1 m, D = 0.3 m) at each impact number S."""
     for s in impact_numbers:
         speed = math.sqrt(s * 101325.0 * 0.3 / 1000.0)
         run = SceneRun("gaspiston2d", (f"resolution.dx={dx}", f"fluid.initial_speed={speed:.6g}", NO_FRAMES))
-        register(Check(f"gas piston S = {s:g}: peak air pressure / theory", level, (run,), gas_piston("pa"),
-                       Within(1.0, peak), claim))
-        register(Check(f"gas piston S = {s:g}: time to the peak / theory", level, (run,), gas_piston("time_s"),
-                       Within(1.0, time), claim))
+        rows.append(Check(f"gas piston S = {s:g}: peak air pressure / theory", level, (run,), gas_piston("pa"),
+                          Within(1.0, peak), claim))
+        rows.append(Check(f"gas piston S = {s:g}: time to the peak / theory", level, (run,), gas_piston("time_s"),
+                          Within(1.0, time), claim))
 
 
 GAS_PISTON_FULL = (0.01, (0.5, 1.0, 3.0, 5.0))  # dx and the impact numbers S of the full level
@@ -390,18 +391,18 @@ PEAK_GOAL = Within(1.0, 0.30)  # the air's and the cushion's P2 against the expe
 IMPULSE_GOAL = Within(1.0, 0.20)  # their P2 impulse against the experiment's (pure water, seed Table 5)
 
 
-def _register_air(level: str) -> None:
+def _add_air(rows: list[Check], level: str) -> None:
     """The still tank under air, and the seed's matrix through the air against the experiment
     (docs/air.md: no goal met today)."""
     if level == "quick":
-        register(Check("still tank under air: mid-depth probe / rho0 g (H - z) - 1", level,
-                       (SceneRun("hydrostatic2d_air", ()),), still_air_tank, Between(-0.05, 0.05),
-                       "tests/test_air.py (measured +2.5 %)"))
+        rows.append(Check("still tank under air: mid-depth probe / rho0 g (H - z) - 1", level,
+                          (SceneRun("hydrostatic2d_air", ()),), still_air_tank, Between(-0.05, 0.05),
+                          "tests/test_air.py (measured +2.5 %)"))
         return
     cases = sweep.matrix_cases()
     runs = [SceneRun("plate2d_air", (f"plate.velocity={c.velocity:g}", f"fluid.aeration={c.aeration:g}",
                                      f"resolution.dx={AIR_MATRIX_DX:g}", NO_FRAMES)) for c in cases]
-    _register_experiment_rows("air", cases, runs, PEAK_GOAL, "docs/air.md (goal +-30 %)", PEAK_GOAL)
+    _add_experiment_rows(rows, "air", cases, runs, PEAK_GOAL, "docs/air.md (goal +-30 %)", PEAK_GOAL)
 
 
 CUSHION_STATE = {  # the state at the cushion's peak, in the docs' units
@@ -436,75 +437,77 @@ def cushion_mean_log_ratio(shape: str = "strip") -> Callable[[], float]:
     return measure
 
 
-def _register_cushion() -> None:
+def _add_cushion(rows: list[Check]) -> None:
     """The lumped cushion over the seed's matrix against the experiment (no run: numpy, seconds)."""
     reference = load_reference()
     claim = "docs/air.md, the lumped cushion (goal +-30 %, the air model's)"
     for case in sweep.matrix_cases():
         v, a = case.velocity, case.aeration
-        register(Check(matrix_row("cushion", v, a, None, "P2 peak (bar)"), "full", (),
-                       cushion_measure(v, a, "peak_bar"), None, "docs/air.md, the lumped cushion", unit="bar"))
-        register(Check(matrix_row("cushion", v, a, None, "gap at the peak (um)"), "full", (),
-                       cushion_measure(v, a, "gap_um"), None, "docs/air.md, the lumped cushion", unit="um"))
-        register(Check(matrix_row("cushion", v, a, None, "peak after the nominal contact h0 / V (ms)"), "full", (),
-                       cushion_measure(v, a, "delay_ms"), None, "docs/air.md, the lumped cushion", unit="ms"))
+        rows.append(Check(matrix_row("cushion", v, a, None, "P2 peak (bar)"), "full", (),
+                          cushion_measure(v, a, "peak_bar"), None, "docs/air.md, the lumped cushion", unit="bar"))
+        rows.append(Check(matrix_row("cushion", v, a, None, "gap at the peak (um)"), "full", (),
+                          cushion_measure(v, a, "gap_um"), None, "docs/air.md, the lumped cushion", unit="um"))
+        rows.append(Check(matrix_row("cushion", v, a, None, "peak after the nominal contact h0 / V (ms)"), "full", (),
+                          cushion_measure(v, a, "delay_ms"), None, "docs/air.md, the lumped cushion", unit="ms"))
         experiment = reference.peak(a, v, matrix_results.ACOUSTIC_PROBE)
         if experiment is not None and experiment.experiment_bar is not None:
-            register(Check(matrix_row("cushion", v, a, None, "P2 peak / experiment"), "full", (),
-                           cushion_measure(v, a, "ratio"), PEAK_GOAL, claim))
+            rows.append(Check(matrix_row("cushion", v, a, None, "P2 peak / experiment"), "full", (),
+                              cushion_measure(v, a, "ratio"), PEAK_GOAL, claim))
         if same_aeration(a, 0.0):
-            register(Check(matrix_row("cushion", v, a, None, "P2 impulse / experiment"), "full", (),
-                           cushion_measure(v, a, "impulse_ratio"), IMPULSE_GOAL,
-                           "docs/air.md, the lumped cushion (goal +-20 %)"))
-    register(Check(mean_log_ratio_row("cushion"), "full", (), cushion_mean_log_ratio(), AtMost(MEAN_LOG_GOAL),
-                   "README, Results at a glance; docs/air.md (goal 0.15)"))
+            rows.append(Check(matrix_row("cushion", v, a, None, "P2 impulse / experiment"), "full", (),
+                              cushion_measure(v, a, "impulse_ratio"), IMPULSE_GOAL,
+                              "docs/air.md, the lumped cushion (goal +-20 %)"))
+    rows.append(Check(mean_log_ratio_row("cushion"), "full", (), cushion_mean_log_ratio(), AtMost(MEAN_LOG_GOAL),
+                      "README, Results at a glance; docs/air.md (goal 0.15)"))
     # the experiment's plate: a square of the same side (docs/air.md, the lumped cushion)
     claim = "docs/air.md, the lumped cushion, the square plate"
     for case in sweep.matrix_cases():
         v, a = case.velocity, case.aeration
         experiment = reference.peak(a, v, matrix_results.ACOUSTIC_PROBE)
         if experiment is not None and experiment.experiment_bar is not None:
-            register(Check(matrix_row("cushion-square", v, a, None, "P2 peak / experiment"), "full", (),
-                           cushion_measure(v, a, "ratio", "square"), PEAK_GOAL, claim))
+            rows.append(Check(matrix_row("cushion-square", v, a, None, "P2 peak / experiment"), "full", (),
+                              cushion_measure(v, a, "ratio", "square"), PEAK_GOAL, claim))
         if same_aeration(a, 0.0):
-            register(Check(matrix_row("cushion-square", v, a, None, "P2 impulse / experiment"), "full", (),
-                           cushion_measure(v, a, "impulse_ratio", "square"), IMPULSE_GOAL, claim))
-    register(Check(mean_log_ratio_row("cushion-square"), "full", (), cushion_mean_log_ratio("square"),
-                   AtMost(MEAN_LOG_GOAL), claim))
+            rows.append(Check(matrix_row("cushion-square", v, a, None, "P2 impulse / experiment"), "full", (),
+                              cushion_measure(v, a, "impulse_ratio", "square"), IMPULSE_GOAL, claim))
+    rows.append(Check(mean_log_ratio_row("cushion-square"), "full", (), cushion_mean_log_ratio("square"),
+                      AtMost(MEAN_LOG_GOAL), claim))
 
 
-def register_builtin() -> None:
-    """The built-in rows, in the order they run; validate.registry() calls it once."""
+def builtin_checks() -> list[Check]:
+    """The built-in rows, in the order they run; validate.registry() registers them once."""
+    rows: list[Check] = []
     # quick: coarse, the tests' tolerances (a few minutes on two cores)
-    _register_piston("quick", 0.04, {"seed": 0.05, "accurate": 0.05})
+    _add_piston(rows, "quick", 0.04, {"seed": 0.05, "accurate": 0.05})
     seed_plate = SceneRun("plate2d", (*study.CaseSpec("plate", 0.04, None, None, None, "seed").overrides(),
                                       "time.cfl=0.2", NO_FRAMES))  # C = 0.2 at dx = 0.04: tests/test_physics.py
     accurate_plate = SceneRun("plate2d", (*study.CaseSpec("plate", 0.04, None, None, None, "accurate").overrides(),
                                           NO_FRAMES))
-    _register_plate("quick", {"seed": seed_plate, "accurate": accurate_plate},
-                    {"seed": (Within(1.0, 0.10), AtMost(1.8)), "accurate": (Within(1.0, 0.07), AtMost(1.10))},
-                    "tests/test_physics.py, tests/test_numerics_presets.py (dx = 0.04)")
-    _register_impulse("quick", 0.04)
-    _register_still_tank("quick", 0.04, "docs/hard-cases.md, still-tank-2s (dx = 0.04)")
-    _register_front("quick", 0.02, (AtMost(0.10), AtMost(0.25)),
-                    "tests/test_dambreak.py (their clock, dx = 0.02: 10 %); docs/dambreak.md (the run's clock, "
-                    "dx = 0.01 and 0.005: worst 17.6 and 20.7 %)")
-    _register_gas_piston("quick", 0.02, (1.0,), 0.02, 0.02, "tests/test_air.py (dx = 0.02: -0.38 %, +0.21 %)")
-    _register_air("quick")
+    _add_plate(rows, "quick", {"seed": seed_plate, "accurate": accurate_plate},
+               {"seed": (Within(1.0, 0.10), AtMost(1.8)), "accurate": (Within(1.0, 0.07), AtMost(1.10))},
+               "tests/test_physics.py, tests/test_numerics_presets.py (dx = 0.04)")
+    _add_impulse(rows, "quick", 0.04)
+    _add_still_tank(rows, "quick", 0.04, "docs/hard-cases.md, still-tank-2s (dx = 0.04)")
+    _add_front(rows, "quick", 0.02, (AtMost(0.10), AtMost(0.25)),
+               "tests/test_dambreak.py (their clock, dx = 0.02: 10 %); docs/dambreak.md (the run's clock, "
+               "dx = 0.01 and 0.005: worst 17.6 and 20.7 %)")
+    _add_gas_piston(rows, "quick", 0.02, (1.0,), 0.02, 0.02, "tests/test_air.py (dx = 0.02: -0.38 %, +0.21 %)")
+    _add_air(rows, "quick")
     # full: the docs' resolutions and goals
-    _register_piston("full", 0.01, {"seed": 0.05, "accurate": 0.02})
-    _register_gas_piston("full", *GAS_PISTON_FULL, 0.05, 0.10, "docs/air.md (within 5 % and 10 %)")
-    _register_air("full")
-    _register_cushion()
-    v4_pure = _register_matrix(0.01)
-    _register_plate("full", v4_pure,
-                    {"seed": (Within(1.0, matrix_results.MEAN_TOLERANCE_PURE), AtMost(matrix_results.OVERSHOOT_LIMIT)),
-                     "accurate": (Within(1.0, 0.03), AtMost(1.10))},
-                    "docs/reproduction.md (seed: 5 %, 1.2); docs/accuracy.md (accurate: 3 %, 1.10)")
-    _register_impulse("full", 0.02)
-    _register_still_tank("full", None, "docs/hard-cases.md, still-tank-2s")
-    _register_front("full", 0.005, (AtMost(0.05), AtMost(0.05)), "docs/dambreak.md, front within 5 % at dx = 0.005")
-    register(Check("dam break S1 peak (mbar), dx = 0.00125", "full",
-                   (SceneRun("dambreak2d", ("resolution.dx=0.00125", "time.end=0.44")),), wall_peak_mbar("S1"),
-                   lobovsky_band_mbar(1), "docs/dambreak.md, S1 inside Lobovsky's band at dx = 0.00125",
-                   unit="mbar"))
+    _add_piston(rows, "full", 0.01, {"seed": 0.05, "accurate": 0.02})
+    _add_gas_piston(rows, "full", *GAS_PISTON_FULL, 0.05, 0.10, "docs/air.md (within 5 % and 10 %)")
+    _add_air(rows, "full")
+    _add_cushion(rows)
+    v4_pure = _add_matrix(rows, 0.01)
+    _add_plate(rows, "full", v4_pure,
+               {"seed": (Within(1.0, matrix_results.MEAN_TOLERANCE_PURE), AtMost(matrix_results.OVERSHOOT_LIMIT)),
+                "accurate": (Within(1.0, 0.03), AtMost(1.10))},
+               "docs/reproduction.md (seed: 5 %, 1.2); docs/accuracy.md (accurate: 3 %, 1.10)")
+    _add_impulse(rows, "full", 0.02)
+    _add_still_tank(rows, "full", None, "docs/hard-cases.md, still-tank-2s")
+    _add_front(rows, "full", 0.005, (AtMost(0.05), AtMost(0.05)), "docs/dambreak.md, front within 5 % at dx = 0.005")
+    rows.append(Check("dam break S1 peak (mbar), dx = 0.00125", "full",
+                      (SceneRun("dambreak2d", ("resolution.dx=0.00125", "time.end=0.44")),), wall_peak_mbar("S1"),
+                      lobovsky_band_mbar(1), "docs/dambreak.md, S1 inside Lobovsky's band at dx = 0.00125",
+                      unit="mbar"))
+    return rows

@@ -39,6 +39,7 @@ from taichi_sph.studies.validate_checks import (
     matrix_row,
     mean_log_ratio_row,
 )
+from taichi_sph.studies.validate_types import SceneRun
 from taichi_sph.units import PA_PER_BAR, PERCENT
 
 BLOCK = re.compile(r"(<!-- validate: (?P<name>[a-z0-9-]+) -->\n)(?P<body>.*?)(<!-- /validate -->)", re.DOTALL)
@@ -227,8 +228,6 @@ def cushion_matrix(record: Record) -> str:
 
 def piston_shock_bar(velocity: float, aeration: float) -> float:
     """Eq. 16.4 for plate2d_air's water at this aeration (its mixture's constants), in bar."""
-    from taichi_sph.studies.validate import SceneRun
-
     s = SceneRun("plate2d_air", (f"fluid.aeration={aeration:g}",)).load_scene()
     return bubbly_shock.shock_pressure(velocity, *eos.mixture_args(s)) / PA_PER_BAR
 
