@@ -53,6 +53,11 @@ def _parser() -> argparse.ArgumentParser:
                           "this many milliseconds (default 0: none)")
     rep.add_argument("--plate-map", dest="plate_map", metavar="PNG",
                      help="draw the plate's pressure map at its peak (runs with output.plate_map)")
+    rep.add_argument("--times", metavar="T1,T2,...",
+                     help="a plate run's splash in the frames nearest these times (s) "
+                          "(default: the scene's output.frame_times and the last frame)")
+    rep.add_argument("--probes-plot", dest="probes_plot", metavar="PNG",
+                     help="draw every probe's pressure series on one plot")
     bench = sub.add_parser("bench", help="speed of the step on this machine, split by phase")
     bench.add_argument("--case", default="plate2d", help="a shipped scene's name or a .toml path (default plate2d)")
     bench.add_argument("--dx", type=float, help="particle spacing (default: the scene's)")
@@ -129,7 +134,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from taichi_sph.analysis.report import acoustic_line, dambreak_lines, gas_piston_line, run_report
+    from taichi_sph.analysis.report import acoustic_line, dambreak_lines, gas_piston_line, run_report, splash_lines
     from taichi_sph.io.hdf5 import read_run, to_json
 
     run_file = read_run(args.file)
@@ -138,7 +143,8 @@ def cmd_report(args) -> int:
         raise UsageError(f"--window {args.window}: expected a duration in milliseconds, 0 or more")
     # a dam break (no plate, dry floor): the front and the wall probes, and their two figures
     # beside the run file (the report command has no option for where figures go)
-    report = run_report(run_file, threshold_fraction=args.threshold, window=window)
+    times = _times(args.times, "--times") if args.times else None
+    report = run_report(run_file, threshold_fraction=args.threshold, window=window, times=times)
     rows, acoustic, dam_break, plate_map = report.probes, report.acoustic, report.dam_break, report.plate_map
     figures, figure_error = report.figures, report.figure_error
     if args.plate_map and (plate_map is None or len(plate_map.time) == 0):
@@ -147,6 +153,7 @@ def cmd_report(args) -> int:
     if args.plate_map:
         from taichi_sph.analysis.plate_map import plot_plate_map
         plot_plate_map(plate_map, args.plate_map, title=f"{args.file}: bottom-face pressure")
+    written = _report_figures(args, run_file)
     if args.json:
         print(to_json(dict(report.as_dict(), file=str(args.file))))
         return 0
@@ -164,8 +171,10 @@ def cmd_report(args) -> int:
         print(gas_piston_line(report.gas_piston))
     if plate_map is not None and len(plate_map.time):
         print(plate_map.summary())
-    if args.plate_map:
-        print(f"wrote {args.plate_map}")
+    if report.splash:
+        print(splash_lines(report.splash))
+    for f in [args.plate_map] * bool(args.plate_map) + written:
+        print(f"wrote {f}")
     if dam_break is not None:
         print("\n".join(dambreak_lines(dam_break)))
         for f in figures:
@@ -173,6 +182,24 @@ def cmd_report(args) -> int:
         if figure_error:
             print(f"note: {figure_error}")
     return 0
+
+
+def _times(text: str, option: str) -> list[float]:
+    """'0,0.0096,0.028' -> [0.0, 0.0096, 0.028]: simulated times in seconds, each >= 0."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if not values or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise UsageError(f"{option} {text}: expected simulated times in seconds, each >= 0, separated by commas, "
+                         "e.g. 0,0.0096,0.028")
+    return values
+
+
+def _report_figures(args, run_file) -> list[str]:
+    """report's --probes-plot figure; the paths written."""
+    from taichi_sph.analysis import plate_figures
+    return [str(plate_figures.plot_probes(run_file, args.probes_plot))] if args.probes_plot else []
 
 
 def cmd_bench(args) -> int:

@@ -9,6 +9,8 @@ from taichi_sph.analysis import series
 from taichi_sph.config import scene
 from taichi_sph.sph.solver import Simulation
 
+EDGE_PROBES = ("P1", "P3", "Y1", "Y3")  # 0.1 m from the centre P2 on the two axes
+
 
 def test_coarse_3d_impact_is_symmetric_and_acoustic(cpu):
     s = scene.load(SCENES / "plate3d.toml", ["resolution.dx=0.04", "time.end=0.0012"])
@@ -16,10 +18,10 @@ def test_coarse_3d_impact_is_symmetric_and_acoustic(cpu):
     sim = Simulation(s)
     t, p = run_probes(sim, s.time.end)
     names = [pr.name for pr in s.probes]
-    edges = np.array([p[:, names.index(n)].max() for n in ("XM", "XP", "YM", "YP")])
+    edges = np.array([p[:, names.index(n)].max() for n in EDGE_PROBES])
     # the case is symmetric in x and y: the four edge probes agree within 5 %
     assert edges.max() / edges.min() < 1.05
-    centre = p[:, names.index("C")]
+    centre = p[:, names.index("P2")]
     theory = series.acoustic_theory(s.fluid.rho0, s.c0, s.plate.velocity)
     assert 0.9 * theory < centre.max() < 1.8 * theory
     assert np.all(np.isfinite(p))
@@ -39,7 +41,7 @@ def test_plate_map_reads_the_named_probes_at_their_positions(cpu):
     t, p = run_probes(sim, s.time.end)
     names = [pr.name for pr in s.probes]
     theory = series.acoustic_theory(s.fluid.rho0, s.c0, s.plate.velocity)
-    xm, xp = p[:, names.index("XM")].max(), p[:, names.index("XP")].max()
+    xm, xp = p[:, names.index("P1")].max(), p[:, names.index("P3")].max()
     assert abs(xm / xp - 1) > 0.05
     # 25 x 25 probes every plate_map_every steps; at the five named probes' positions the map reads what
     # they read, so its layout ([map, x, y], offsets) is the named probes' one

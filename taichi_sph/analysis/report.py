@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from taichi_sph.analysis import dambreak, gas_piston, series
+from taichi_sph.analysis import dambreak, gas_piston, series, splash
 
 
 def probe_report(run_file, threshold_fraction: float = 0.1) -> list[dict]:
@@ -300,6 +300,7 @@ class RunReport:
     dam_break: dambreak.DamBreak | None
     plate_map: object | None
     gas_piston: dict | None = None
+    splash: list[dict] | None = None
     figures: list[Path] = field(default_factory=list)
     figure_error: str = ""
 
@@ -314,6 +315,8 @@ class RunReport:
             out["dam_break"] = dict(dambreak.as_dict(self.dam_break), figures=[str(f) for f in self.figures])
             if self.figure_error:
                 out["dam_break"]["figure_error"] = self.figure_error
+        if self.splash is not None:
+            out["splash"] = dict(definition=SPLASH_DEFINITION, frames=self.splash)
         if self.plate_map is not None and len(self.plate_map.time):
             k = self.plate_map.at_peak()
             out["plate_map"] = dict(maps=len(self.plate_map.time), peak_time=float(self.plate_map.time[k]),
@@ -321,14 +324,39 @@ class RunReport:
         return out
 
 
-def run_report(run_file, threshold_fraction: float = 0.1, window: float = 0.0, figures: bool = True) -> RunReport:
+SPLASH_DEFINITION = (
+    "lifted water: active particles whose centre is above the still surface z0 (tank.water_depth above the "
+    "water's base); droplets: lifted particles with no other particle in the 3^d cells of side dx around "
+    "their own, left out of the rest; height: the largest z - z0 (height_p99: its 99th percentile); "
+    "front: the largest distance beyond the plate's footprint, max_k(|x_k - c_k| - a_k) (centre c, half "
+    "sizes a), of the lifted water risen at least half the height; reach: the same over all the lifted water")
+
+
+def splash_lines(rows: list[dict]) -> str:
+    """The splash rows as report prints them, a line per frame."""
+    return "\n".join(f"splash at t = {r['time'] * 1e3:.2f} ms: height {r['height_m'] * 1e3:.1f} mm above the still "
+                     f"surface, front {r['front_m'] * 1e3:.1f} mm and reach {r['reach_m'] * 1e3:.1f} mm beyond "
+                     f"the plate's edge; {r['lifted']} particles lifted, {r['droplets']} droplets" for r in rows)
+
+
+def splash_times(run_file) -> list[float]:
+    """The frames the splash is reported at by default: the scene's output.frame_times and the last frame."""
+    asked = [float(t) for t in np.atleast_1d(run_file.scene_values.get("output.frame_times", []))]
+    last = [float(run_file.frame_times()[-1])] if run_file.frame_keys else []
+    return sorted(set(asked + last))
+
+
+def run_report(run_file, threshold_fraction: float = 0.1, window: float = 0.0, figures: bool = True,
+               times: list[float] | None = None) -> RunReport:
     """The probe rows, the acoustic check, the gas piston's, the dam break's analysis (with its two figures beside
-    the run file when `figures`; a figure that cannot be written is noted, not raised) and the
-    plate map of a run file. `window` (s): the dam break's windowed wall peaks (0: none)."""
+    the run file when `figures`; a figure that cannot be written is noted, not raised), the splash of a
+    plate run at the frames nearest `times` (default splash_times) and the plate map of a run file.
+    `window` (s): the dam break's windowed wall peaks (0: none)."""
     dam_break = dambreak_report(run_file, threshold_fraction=threshold_fraction, window=window)
     report = RunReport(run_file=run_file, probes=probe_report(run_file, threshold_fraction=threshold_fraction),
                        acoustic=acoustic_report(run_file), dam_break=dam_break, plate_map=run_file.plate_map(),
-                       gas_piston=gas_piston_report(run_file))
+                       gas_piston=gas_piston_report(run_file),
+                       splash=splash.splash_report(run_file, splash_times(run_file) if times is None else times))
     if dam_break is not None and figures:
         try:
             report.figures = write_dambreak_figures(dam_break, run_file)

@@ -165,6 +165,9 @@ class Limits:
 @dataclass(frozen=True)
 class Output:
     frame_every: float = key(0.0, doc="simulated seconds between particle frames (0: first and last only)", ge=0)
+    frame_times: tuple[float, ...] = key((), doc="simulated times (s) at which a particle frame is written as "
+                                                 "well, at the first step at or past each (a figure's instants)",
+                                         ge=0)
     probe_chunk: int = key(256, doc="probe rows kept on the device between writes", ge=1)
     plate_map: tuple[int, ...] = key((), doc="pressure map of the plate's bottom face: probes along each "
                                              "horizontal axis, e.g. [25, 25] (empty: no map)")

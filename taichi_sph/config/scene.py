@@ -99,6 +99,13 @@ def _expect(meta: dict, annotation: str) -> str:
     return " ".join(parts) + f" ({meta['doc']})"
 
 
+def _in_range(value: float, meta) -> bool:
+    """Is `value` inside the key's bounds (gt, ge, lt, le; each None for no bound)?"""
+    tests = (("gt", lambda a, b: a > b), ("ge", lambda a, b: a >= b), ("lt", lambda a, b: a < b),
+             ("le", lambda a, b: a <= b))
+    return all(meta[k] is None or ok(value, meta[k]) for k, ok in tests)
+
+
 def _coerce(where: str, value: Any, f: dataclasses.Field) -> Any:
     annotation = str(f.type)
     meta = f.metadata
@@ -113,7 +120,7 @@ def _coerce(where: str, value: Any, f: dataclasses.Field) -> Any:
             value = tuple(float(v) for v in value)
         except OverflowError:  # an integer past the float range
             raise bad from None
-        if not all(math.isfinite(v) for v in value):
+        if not all(math.isfinite(v) for v in value) or not all(_in_range(v, meta) for v in value):
             raise bad
         if "int" in annotation:
             if not all(v.is_integer() and v >= 1 for v in value):
@@ -145,10 +152,8 @@ def _coerce(where: str, value: Any, f: dataclasses.Field) -> Any:
         value = int(value)
     else:
         raise bad
-    for k, ok in (("gt", lambda a, b: a > b), ("ge", lambda a, b: a >= b),
-                  ("lt", lambda a, b: a < b), ("le", lambda a, b: a <= b)):
-        if meta[k] is not None and not ok(value, meta[k]):
-            raise bad
+    if not _in_range(value, meta):
+        raise bad
     if meta["choices"] and value not in meta["choices"]:
         raise bad
     return value

@@ -98,6 +98,7 @@ class Recorder:
             g.attrs[k] = _attr(v)
         if s.plate is not None:
             f.attrs["plate_bottom0"] = s.plate_bottom0
+        f.attrs["water_surface"] = s.water_surface  # the still surface, the splash's zero (analysis/splash.py)
         p = f.create_group("probes")
         p.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(4096,))
         positions = sim.probes.locations(s.plate_bottom0 if s.plate is not None else 0.0)

@@ -172,8 +172,7 @@ def run(scene, out: str | Path, *, force: bool = False, resume: bool = False, pr
     interrupt_at = interrupt_step()
     compile_start = clock.perf_counter()
     sim, recorder = _open(scene, out, sim, force=force, resume=resume, overrides=overrides)
-    frame_every = scene.output.frame_every
-    next_frame = (sim.time + frame_every) if frame_every > 0 else np.inf
+    frames = FrameClock(scene.output.frame_every, scene.output.frame_times, sim.time)
     if not resume:
         recorder.write_frame()
     stop = _StopFlag()
@@ -189,7 +188,7 @@ def run(scene, out: str | Path, *, force: bool = False, resume: bool = False, pr
             if loop_start is None:  # the first step compiles the kernels
                 loop_start = clock.perf_counter()
                 compile_time = loop_start - compile_start
-            next_frame = _record_step(sim, recorder, peaks, next_frame, frame_every)
+            _record_step(sim, recorder, peaks, frames)
             if on_step is not None:
                 on_step(sim)
             bar.update(sim.time, sim.step_count - steps_at_start)
@@ -197,7 +196,7 @@ def run(scene, out: str | Path, *, force: bool = False, resume: bool = False, pr
                 signal.raise_signal(signal.SIGINT)  # the handler has run when this returns
             if stop.signal_name:
                 raise Interrupted(stop.signal_name)
-        _record_end(sim, recorder, peaks, frame_every)
+        _record_end(sim, recorder, peaks)
         status = "complete"
     except BlowUp as exc:
         bar.done()
@@ -256,22 +255,41 @@ def _flush_probes(sim: Simulation, recorder: Recorder, peaks: dict[str, tuple[fl
                 peaks[name] = (float(values[i, k]), float(times[i]))
 
 
-def _record_step(sim: Simulation, recorder: Recorder, peaks: dict, next_frame: float, frame_every: float) -> float:
+class FrameClock:
+    """When the particle frames fall due: every output.frame_every of simulated time after `start`
+    (none with 0), and at each of output.frame_times after it, each at the first step at or past it."""
+
+    def __init__(self, every: float, times: tuple[float, ...], start: float):
+        self.every = every
+        self.next_regular = (start + every) if every > 0 else np.inf
+        self.extra = sorted(t for t in times if t > start)
+
+    def due(self, time: float) -> bool:
+        """Is a frame due at `time`? If so, the clock moves past it."""
+        due = False
+        if time >= self.next_regular:
+            self.next_regular += self.every * max(1, np.floor((time - self.next_regular) / self.every) + 1)
+            due = True
+        while self.extra and time >= self.extra[0]:
+            self.extra.pop(0)
+            due = True
+        return due
+
+
+def _record_step(sim: Simulation, recorder: Recorder, peaks: dict, frames: FrameClock) -> None:
     """After a step: the probe rows to the file when their buffer is full, and the probes and a
-    frame when sim.time has passed next_frame; the time of the frame after that."""
+    frame when one falls due."""
     if sim.probe_rows == sim.probes.chunk:
         _flush_probes(sim, recorder, peaks)
-    if sim.time >= next_frame:
+    if frames.due(sim.time):
         _flush_probes(sim, recorder, peaks)
         recorder.write_frame()
-        next_frame += frame_every * max(1, np.floor((sim.time - next_frame) / frame_every) + 1)
-    return next_frame
 
 
-def _record_end(sim: Simulation, recorder: Recorder, peaks: dict, frame_every: float) -> None:
+def _record_end(sim: Simulation, recorder: Recorder, peaks: dict) -> None:
     """At the end time: the last probe rows, and a frame of the last step unless the last frame is of it."""
     _flush_probes(sim, recorder, peaks)
-    if frame_every <= 0 or recorder.frame_count == 0 or \
+    if recorder.frame_count == 0 or \
             recorder.file["frames"][f"{recorder.frame_count - 1:06d}"].attrs["step"] != sim.step_count:
         recorder.write_frame()
 

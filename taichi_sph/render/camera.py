@@ -14,10 +14,12 @@ import numpy as np
 import taichi as ti
 
 from taichi_sph.render import colours
+from taichi_sph.render.options import QUANTITY_CODE
 from taichi_sph.sph.particles import FLUID
 
 FOV_DEGREES = 45.0  # GGUI's default vertical field of view
 MARGIN = 1.08  # world framed with 8 % to spare
+PLATE_VIEW_MARGIN = 1.0  # the plate view: this many plate widths of water on each side of the plate
 PARKED = -1.0e3  # retired particles are moved far below the floor, out of every view
 
 
@@ -64,6 +66,7 @@ class CameraRenderer:
         self.n_fluid = sim.particles.n_fluid
         self.radius = 0.5 * s.resolution.dx
         self.has_plate = s.plate is not None
+        self.surface = s.water_surface  # the still surface z0, the zero of the height colouring
 
         self.centres = ti.Vector.field(3, ti.f32, self.n_fluid)
         self.centre_values = ti.field(ti.f32, self.n_fluid)  # pressure or speed; NaN: retired
@@ -77,17 +80,20 @@ class CameraRenderer:
         self.camera.fov(FOV_DEGREES)
 
     @ti.kernel
-    def place(self, by_speed: ti.template()):
-        """Sphere centres and values; retired particles are parked out of view with a NaN
-        value, so they take no part in the frame's colour range."""
+    def place(self, quantity: ti.template(), x0: float, x1: float, y0: float, y1: float):
+        """Sphere centres and values; retired particles, and those outside x0..x1, y0..y1 (the
+        view's footprint), are parked out of view with a NaN value, so they take no part in the
+        frame's colour range and cover nothing beyond the plot area."""
         for k in range(self.n_fluid):
             x = self.particles.position[k]
             c = ti.Vector([x[0], x[1], x[2]], dt=ti.f32)
             value = ti.math.nan
-            if self.particles.tag[k] != FLUID:
+            if self.particles.tag[k] != FLUID or not (x0 <= x[0] <= x1 and y0 <= x[1] <= y1):
                 c[2] = PARKED
-            elif ti.static(by_speed):
+            elif ti.static(quantity == QUANTITY_CODE["speed"]):
                 value = self.particles.velocity[k].norm()
+            elif ti.static(quantity == QUANTITY_CODE["height"]):
+                value = x[2] - self.surface
             else:
                 value = self.fluid.pressure(self.particles.density[k])
             self.centres[k] = c
@@ -101,8 +107,18 @@ class CameraRenderer:
                 value = low
             self.centre_colours[k] = self.cmap.shader_colour((value - low) / (high - low))
 
+    def footprint(self, view: str) -> tuple[float, float, float, float]:
+        """x0, x1, y0, y1 of the particles `view` shows: the plate and PLATE_VIEW_MARGIN of its
+        widths around it for "plate", else the whole tank."""
+        s = self.sim.scene
+        if view != "plate":
+            return -math.inf, math.inf, -math.inf, math.inf
+        (cx, cy), (hx, hy, _) = s.plate_centre, s.plate_half_size
+        rx, ry = hx * (1 + 2 * PLATE_VIEW_MARGIN), hy * (1 + 2 * PLATE_VIEW_MARGIN)
+        return cx - rx, cx + rx, cy - ry, cy + ry
+
     def aim(self, view: str) -> tuple[float, float, float]:
-        """Point the camera for `view` (above | side); returns the camera position."""
+        """Point the camera for `view` (above | side | plate); returns the camera position."""
         s = self.sim.scene
         lay = self.layout
         length, width = s.tank.length, s.tank.width
@@ -112,6 +128,11 @@ class CameraRenderer:
         if view == "above":  # screen right = +x, screen up = +y, looking down
             span_right, span_up = length, width
             centre = np.array([length / 2, width / 2, s.tank.height])  # frame the rim: it is nearest
+            forward, up = np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0])
+        elif view == "plate":  # from above as "above", framed on footprint("plate")
+            x0, x1, y0, y1 = self.footprint(view)
+            span_right, span_up = x1 - x0, y1 - y0
+            centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2, s.water_surface])
             forward, up = np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0])
         else:  # side: from y < 0 towards +y; screen right = +x, screen up = +z
             span_right, span_up = length, s.tank.height
@@ -136,7 +157,7 @@ class CameraRenderer:
         """Issue this frame's 3D GGUI calls (after the caller has set the backdrop image),
         coloured over the range `scale` (ranges.py) chooses from the particles' values;
         returns that range."""
-        self.place(colour_by == "speed")
+        self.place(QUANTITY_CODE[colour_by], *self.footprint(view))
         low, high = scale.choose(self.centre_values.to_numpy() if scale.needs_values else None)
         self.colour(low, high)
         eye = self.aim(view)

@@ -25,6 +25,7 @@ from taichi_sph.render.options import (
     MODES,
     FrameOptions,
     parse_fps,
+    parse_height_range,
     parse_positive,
     parse_range_bar,
     parse_region,
@@ -67,7 +68,12 @@ def _frame_arguments(p: argparse.ArgumentParser, movie: bool = True) -> None:
     p.add_argument("--speed-range", metavar="UMIN,UMAX", help="speed colour range in m/s (particles by speed)")
     p.add_argument("--mode", default="contour", help=f"{' | '.join(MODES)} (default contour)")
     p.add_argument("--colour", default="pressure", help=f"particle colours: {' | '.join(COLOURINGS)}")
-    p.add_argument("--camera", default="above", help=f"3D particle views: {' | '.join(CAMERAS)} (default above)")
+    p.add_argument("--height-range", metavar="ZMIN,ZMAX",
+                   help="height colour range in m above the still surface (particles by height; default "
+                        "0 to a fifth of the plate's width)")
+    p.add_argument("--camera", default="above",
+                   help=f"3D particle views: {' | '.join(CAMERAS)} (default above; plate: from above, framed on "
+                        "the plate and its splash)")
     p.add_argument("--region", metavar="X0,X1,Z0,Z1",
                    help="the plane shown, in m (default: around the plate, or the whole tank)")
 
@@ -123,6 +129,7 @@ def frame_options(args) -> FrameOptions:
         camera=_choice("--camera", args.camera, CAMERAS),
         pressure_range=parse_range_bar(args.range) if args.range else None,
         speed_range=parse_speed_range(args.speed_range, "--speed-range") if args.speed_range else None,
+        height_range=parse_height_range(args.height_range) if getattr(args, "height_range", None) else None,
         region=parse_region(args.region) if args.region else None)
 
 

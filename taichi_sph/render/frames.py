@@ -58,7 +58,7 @@ class Renderer:
 
     # -- what a frame shows -----------------------------------------------------------------------
     def colour_quantity(self, mode: str, colour_by: str) -> str:
-        """pressure or speed: contours are always pressure."""
+        """pressure, speed or height: contours are always pressure."""
         return "pressure" if mode == "contour" else colour_by
 
     def pressure_scale(self, movie: bool = False):
@@ -72,13 +72,15 @@ class Renderer:
         """The range chooser for this quantity: speed's is fixed; pressure's is `scale` if given."""
         if quantity == "speed":
             return FixedRange(self.options.speed_range)
+        if quantity == "height":
+            return FixedRange(self.options.height_range)
         return scale if scale is not None else self.still_scale
 
     def title(self, mode: str, camera: str) -> str:
         t = f"t = {self.sim.time:.5f} s"
         if self.scene.dim == 3:
             view = (f"slice y = {slice_position(self.scene):.3g} m" if mode == "contour"
-                    else {"above": "from above", "side": "from the side"}[camera])
+                    else {"above": "from above", "side": "from the side", "plate": "the plate from above"}[camera])
             t += f"   {view}"
         return t
 
@@ -110,7 +112,8 @@ class Renderer:
         draw_text(image, self.title(mode, camera or self.options.camera), lay.plot.x0, 0.3 * font, font,
                   colours.TEXT)
         low, high = self.drawn_range
-        unit, scale = ("p (bar)", 1e-5) if quantity == "pressure" else ("|u| (m/s)", 1.0)
+        unit, scale = {"pressure": ("p (bar)", 1e-5), "speed": ("|u| (m/s)", 1.0),
+                       "height": ("z - z0 (m)", 1.0)}[quantity]
         label_colour_bar(image, lay.bar, font, low, high, unit, scale, colours.TEXT)
         return image
 

@@ -20,8 +20,9 @@ from taichi_sph.analysis import series
 from taichi_sph.render.errors import usage_error
 
 MODES = ("contour", "particles")
-COLOURINGS = ("pressure", "speed")
-CAMERAS = ("above", "side")
+COLOURINGS = ("pressure", "speed", "height")
+QUANTITY_CODE = {name: code for code, name in enumerate(COLOURINGS)}  # the renderers' kernels take the code
+CAMERAS = ("above", "side", "plate")  # plate: from above, framed on the plate and its splash
 MIN_SIZE, MAX_SIZE = 32, 8192
 ROI_HALF_WIDTH = 0.5  # m either side of the plate centre (the layout widens it to fill the frame)
 TANK_MARGIN = 0.03  # views show this fraction of the tank beyond its walls and floor
@@ -32,17 +33,19 @@ class FrameOptions:
     """How frames look. None for a range or region means the scene's default."""
     size: tuple[int, int] = (1280, 720)
     mode: str = "contour"  # contour: interpolated pressure field; particles: dots
-    colour_by: str = "pressure"  # particles only: pressure or speed
+    colour_by: str = "pressure"  # particles only: pressure, speed or height (above the still surface)
     pressure_range: tuple[float, float] | None = None  # Pa; resolved None: each frame's own (ranges.py)
     speed_range: tuple[float, float] | None = None  # m/s
+    height_range: tuple[float, float] | None = None  # m above the still surface
     region: tuple[float, float, float, float] | None = None  # x0, x1, z0, z1 (m) of the plane shown
-    camera: str = "above"  # 3D particle views: above or side
+    camera: str = "above"  # 3D particle views: above, side or plate (from above, framed on the plate)
 
     def resolved(self, scene) -> FrameOptions:
         """These options with every scene-dependent default filled in and checked."""
         opts = replace(self, size=even_size(self.size),
                        pressure_range=self.pressure_range or default_pressure_range(scene),
                        speed_range=self.speed_range or default_speed_range(scene),
+                       height_range=self.height_range or default_height_range(scene),
                        region=self.region or default_region(scene))
         if opts.mode not in MODES:
             raise usage_error(f"--mode {opts.mode}: expected one of {', '.join(MODES)}")
@@ -50,6 +53,8 @@ class FrameOptions:
             raise usage_error(f"--colour {opts.colour_by}: expected one of {', '.join(COLOURINGS)}")
         if opts.camera not in CAMERAS:
             raise usage_error(f"--camera {opts.camera}: expected one of {', '.join(CAMERAS)}")
+        if opts.camera == "plate" and scene.plate is None:
+            raise usage_error("--camera plate: the scene has no plate; expected above or side")
         return opts
 
 
@@ -86,6 +91,14 @@ def default_speed_range(scene) -> tuple[float, float]:
     wave = math.sqrt(scene.fluid.gravity * scene.tank.water_depth)
     top = 2.0 * v if v > 0 else (2.0 * wave if scene.has_dry_floor else wave)
     return 0.0, top if top > 0 else 1.0
+
+
+def default_height_range(scene) -> tuple[float, float]:
+    """(0, top) in m above the still surface: a fifth of the plate's width (0.05 m for the seed's
+    plate; its splash rises a few centimetres in 30 ms), or the water depth without a plate.
+    Water below the surface takes the lowest colour, so the lifted water stands out."""
+    top = 0.2 * scene.plate.width if scene.plate is not None else scene.tank.water_depth
+    return 0.0, top
 
 
 def default_region(scene) -> tuple[float, float, float, float]:
@@ -138,6 +151,15 @@ def parse_range_bar(text: str, option: str = "--range") -> tuple[float, float]:
     if not lo < hi:
         raise usage_error(f"{option} {text}: expected PMIN,PMAX in bar with PMIN < PMAX, e.g. 0,20")
     return lo * 1e5, hi * 1e5
+
+
+def parse_height_range(text: str, option: str = "--height-range") -> tuple[float, float]:
+    """'ZMIN,ZMAX' in m above the still surface."""
+    what = "ZMIN,ZMAX in m above the still surface with ZMIN < ZMAX, e.g. 0,0.1"
+    lo, hi = _numbers(option, text, 2, what)
+    if not lo < hi:
+        raise usage_error(f"{option} {text}: expected {what}")
+    return lo, hi
 
 
 def parse_speed_range(text: str, option: str = "--speed-range") -> tuple[float, float]:

@@ -23,6 +23,7 @@ import numpy as np
 import taichi as ti
 
 from taichi_sph.render import colours
+from taichi_sph.render.options import QUANTITY_CODE
 from taichi_sph.sph.particles import FLUID
 
 # what a pixel shows (PlaneRenderer.kind)
@@ -47,6 +48,7 @@ class PlaneRenderer:
         self.tank_length = float(s.tank.length)
         self.domain_top = float(s.tank.height)
         self.has_plate = s.plate is not None
+        self.surface = s.water_surface  # the still surface z0, the zero of the height colouring
         # the layout as plain numbers: kernels take them as compile-time constants
         self.plot = (layout.plot.x0, layout.plot.y0, layout.plot.x1, layout.plot.y1)
         self.bar = (layout.bar.x0, layout.bar.y0, layout.bar.x1, layout.bar.y1)
@@ -113,7 +115,7 @@ class PlaneRenderer:
             self.image[i, j] = c
 
     @ti.kernel
-    def place_dots(self, by_speed: ti.template()):
+    def place_dots(self, quantity: ti.template()):
         """Canvas positions and values of the fluid particles; retired ones and those outside
         the plot area go off-canvas (GGUI does not clip circles to the plot area) with a NaN
         value, so they take no part in the frame's colour range."""
@@ -127,8 +129,10 @@ class PlaneRenderer:
             if self.particles.tag[k] == FLUID and bounds[0] <= x[0] <= bounds[1] and bounds[2] <= z <= bounds[3]:
                 u[0] = (plot[0] + (x[0] - lo[0]) * scale) / size[0]
                 u[1] = (plot[1] + (z - lo[1]) * scale) / size[1]
-                if ti.static(by_speed):
+                if ti.static(quantity == QUANTITY_CODE["speed"]):
                     value = self.particles.velocity[k].norm()
+                elif ti.static(quantity == QUANTITY_CODE["height"]):
+                    value = z - self.surface
                 else:
                     value = self.fluid.pressure(self.particles.density[k])
             self.dots[k] = u
@@ -179,7 +183,7 @@ class PlaneRenderer:
             self.sample(plate_bottom, False, True)
             self.colour(0.0, 1.0)
             canvas.set_image(self.image)
-            self.place_dots(colour_by == "speed")
+            self.place_dots(QUANTITY_CODE[colour_by])
             low, high = scale.choose(self.dot_values.to_numpy() if scale.needs_values else None)
             self.colour_dots(low, high)
             canvas.circles(self.dots, radius=self.dot_radius, per_vertex_color=self.dot_colours)

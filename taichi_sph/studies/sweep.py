@@ -4,7 +4,7 @@ The seed paper's matrix (the default) is V = 4, 5, 7 m/s on water with 0, 0.78, 
 1.6 % air, each aeration level with the numerical sound speed the seed chose for it (350, 122,
 107, 86 m/s). Those sound speeds are read from the seed's table (the sound_speed_ms column of
 plate_peak_pressures.csv), so they are written down once. Each case writes
-<out_dir>/plate2d_V<V>_a<percent>.h5.
+<out_dir>/<scene>_V<V>_a<percent>.h5 (plate2d_V4_a0.78.h5).
 
 A grid (`--grid KEY=V1,V2,...`, repeatable) is the cartesian product of its keys' values on
 the scene; each case writes <out_dir>/<scene>_<KEY>=<VALUE>_....h5, e.g.
@@ -86,9 +86,9 @@ class Case(cases.Case):
 
     @property
     def name(self) -> str:
-        """The case's name and file stem, e.g. plate2d_V4_a0.78 (aeration in percent; the same
-        for any scene, as the sweep has always named its files)."""
-        return f"plate2d_V{_number(self.velocity)}_a{_number(round(self.aeration * PERCENT, 10))}"
+        """The case's name and file stem: the scene's, then V and the aeration in percent, e.g.
+        plate2d_V4_a0.78, plate3d_V4_a0."""
+        return f"{Path(str(self.scene)).stem}_V{_number(self.velocity)}_a{_number(round(self.aeration * PERCENT, 10))}"
 
     def overrides(self) -> list[str]:
         return [f"plate.velocity={_number(self.velocity)}", f"fluid.aeration={_number(self.aeration)}",
@@ -460,10 +460,8 @@ def run_cases(out_dir: str | Path, case_list: Sequence[cases.Case], *, extra_ove
 
 
 def _check_scene(scene: str | Path) -> Path:
-    scene = Path(scene)
-    if not scene.is_file():
-        raise SceneError(f"scene {scene}: no such file")
-    return scene
+    """The scene file: a .toml path, or a shipped scene's name (plate3d), as `run` takes it."""
+    return catalogue.resolve(scene)
 
 
 def run_matrix(out_dir: str | Path, velocities: Iterable[float] = SEED_VELOCITIES,
@@ -514,7 +512,7 @@ def _number_list(option: str, text: str) -> list[float]:
 def add_parser(subparsers) -> None:
     """Register `taichi-sph sweep OUT_DIR [--grid KEY=V1,V2 ...] [--jobs N] [--scheduler ...] [--redo] ...`."""
     q = subparsers.add_parser("sweep", help="run the seed's velocity x aeration matrix of plate2d, or a --grid")
-    q.add_argument("out_dir", metavar="OUT_DIR", help="directory for the run files (plate2d_V<V>_a<percent>.h5)")
+    q.add_argument("out_dir", metavar="OUT_DIR", help="directory for the run files (<scene>_V<V>_a<percent>.h5)")
     q.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="run the cartesian product of these values instead of the matrix (repeatable), "
                         "e.g. --grid plate.velocity=4,5 --grid resolution.dx=0.02,0.01")
@@ -525,7 +523,8 @@ def add_parser(subparsers) -> None:
     q.add_argument("--aerations", default=None,
                    help="air volume fractions, each with the seed's c0 (default "
                         f"{','.join(_number(a) for a in SEED_AERATIONS)})")
-    q.add_argument("--scene", default=str(DEFAULT_SCENE), help="scene file (default scenes/plate2d.toml)")
+    q.add_argument("--scene", default=str(DEFAULT_SCENE),
+                   help="a shipped scene's name (plate3d) or a scene file (default plate2d)")
     q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override passed to every case, e.g. --set resolution.dx=0.02 (repeatable)")
     q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
