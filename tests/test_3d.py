@@ -67,3 +67,41 @@ def test_coarse_3d_piston_pressure_and_front_speed(cpu):
 def test_coarse_3d_hydrostatic_tank(cpu):
     from test_physics import check_hydrostatic
     check_hydrostatic("hydrostatic3d.toml")
+
+
+@pytest.mark.quick
+def test_bad_3d_input_is_refused_naming_the_key(tmp_path):
+    """A probe off the plate, a plate larger than the tank, an unknown camera (asked of a 2D run
+    file, which has none) and the plate view of a scene without a plate: exit 2, the key named."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    def taichi_sph(*args):
+        return subprocess.run([sys.executable, "-m", "taichi_sph", *args], capture_output=True, text=True,
+                              cwd=ROOT, timeout=300)
+
+    off_plate = tmp_path / "off_plate.toml"
+    off_plate.write_text((SCENES / "plate3d.toml").read_text().replace("position = [0.1, 0.0]",
+                                                                        "position = [0.2, 0.0]"))
+    done = taichi_sph("run", str(off_plate))
+    assert done.returncode == 2 and "probes.P3.position = [0.2, 0.0]" in done.stderr, done.stderr
+    assert "outside the plate" in done.stderr and "Traceback" not in done.stderr
+
+    done = taichi_sph("run", "plate3d", "--set", "plate.depth=1.7")
+    assert done.returncode == 2 and "plate.depth = 1.7" in done.stderr and "tank.width" in done.stderr, done.stderr
+
+    file2d = tmp_path / "plate2d.h5"
+    taichi_sph("run", "plate2d", "--set", "resolution.dx=0.04", "--set", "time.end=0.0002", "--out", str(file2d),
+               "--quiet")
+    done = taichi_sph("render", str(file2d), "--mode", "particles", "--camera", "top", "--out",
+                      str(tmp_path / "m.mp4"))
+    assert done.returncode == 2 and "--camera top" in done.stderr and "above, side, plate" in done.stderr
+    assert not (tmp_path / "m.mp4").exists()
+
+    still = tmp_path / "still3d.h5"
+    done = taichi_sph("run", "hydrostatic3d", "--set", "resolution.dx=0.05", "--set", "time.end=0.0002", "--stills",
+                      "0", "--mode", "particles", "--camera", "plate", "--out", str(still))
+    assert done.returncode == 2 and "--camera plate: the scene has no plate" in done.stderr, done.stderr
+    assert not still.exists()

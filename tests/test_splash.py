@@ -148,3 +148,47 @@ def test_sweep_and_matrix_report_take_the_3d_scene_by_name(tmp_path):
     assert "experiment" in text and "P2" in text
     peaks = (tmp_path / "report" / "peaks.csv").read_text()
     assert "experiment" in peaks.splitlines()[0]
+
+
+# ----------------------------------------------------------------------------- the top view framed on the plate
+
+
+def test_plate_view_from_above_frames_the_plate_with_the_bar_clear():
+    """camera = plate, coloured by height: the plate at the plot's centre, the water around it,
+    nothing drawn beyond the plate and one plate width of water on each side (the tank is wider),
+    and the colour bar where the layout puts it."""
+    import time
+
+    from taichi_sph.config import scene as scene_mod
+    from taichi_sph.platform import backend
+    from taichi_sph.render import FrameOptions, Renderer
+    from taichi_sph.render.colours import BACKGROUND
+    from taichi_sph.sph.solver import Simulation
+
+    s = scene_mod.from_dict(dict(
+        scene=dict(name="tank3d", dim=3), tank=dict(length=1.0, width=1.0, water_depth=0.3, height=0.5),
+        resolution=dict(dx=0.05), fluid=dict(c0=40.0),
+        plate=dict(width=0.2, depth=0.2, thickness=0.02, velocity=1.0, gap=0.03), time=dict(end=0.01)))
+    backend.init("cpu")
+    size = (320, 200)
+    with Renderer(Simulation(s), FrameOptions(size=size, mode="particles", camera="plate", colour_by="height")) as r:
+        lay = r.layout
+        cx, cy = lay.plot.x0 + lay.plot.width // 2, size[1] - (lay.plot.y0 + lay.plot.height // 2)
+        for _ in range(16):  # lavapipe may return a process's first 3D frames without the mesh (test_render)
+            image = r.render()
+            window = image[cy - 4:cy + 5, cx - 4:cx + 5].astype(int)
+            if ((window[..., 0] > 150) & (window[..., 1] < 80) & (window[..., 2] < 80)).mean() > 0.5:
+                break
+            time.sleep(0.1)
+        low, high = r.drawn_range
+    assert (low, high) == (0.0, pytest.approx(0.04))  # the height range: 0 to a fifth of the plate's width
+    assert ((window[..., 0] > 150) & (window[..., 1] < 80) & (window[..., 2] < 80)).mean() > 0.5, "the plate"
+    # a plate half width (0.1 m) plus half a plate width (0.1 m) out from the centre: water, not background
+    half_plot = lay.plot.height / 2
+    water = image[cy, cx + int(0.75 * half_plot)]  # 0.45 m from the centre in a 0.6 m framed span: beyond the plate
+    assert not np.array_equal(water, BACKGROUND) and water[0] < 150, water
+    # the plot area's left edge (0.3 m framed each side, the plot wider than tall): past the footprint, empty
+    assert np.array_equal(image[cy, lay.plot.x0 + 2], np.asarray(BACKGROUND, np.uint8))
+    # the colour bar: painted, not covered by water
+    bar = image[size[1] - (lay.bar.y0 + lay.bar.height // 2), lay.bar.x0 + lay.bar.width // 2]
+    assert not np.array_equal(bar, BACKGROUND)
