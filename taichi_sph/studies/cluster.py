@@ -4,10 +4,14 @@ A case is a `Job`: a `python -m ...` command line that writes one result file (a
 file, or a study row as JSON). `session` makes the Dask client for a `--scheduler`:
 
 - ``local`` (the default): a LocalCluster of `jobs` worker processes on this machine, the cores
-  shared out among them (cores_per_worker);
+  shared out among them (cores_per_worker). Where Dask is not installed (`pip install
+  taichi-sph` without the cluster extra), a LocalPool instead: `jobs` threads of this process,
+  each running one case at a time through the same run_job, so the files and tables are the same;
 - ``tcp://HOST:PORT`` (any Dask address): a running scheduler and its workers;
 - ``slurm`` or ``pbs``: dask-jobqueue submits worker jobs with the queue, cores, memory and
   walltime of a small TOML file (load_cluster_config; docs/cluster.md has an example).
+
+A running scheduler's address, SLURM and PBS need the cluster extra (require_dask).
 
 `run_jobs` submits each job as a future when a worker is free for it (so the next free worker
 takes the next case, as a pool does) and collects them as they end, with `Progress` lines
@@ -61,6 +65,8 @@ import time as clock
 import uuid
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor
+from concurrent.futures import wait as wait_for_futures
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -89,6 +95,8 @@ __all__ = [
     "add_options",
     "check_options",
     "require_dask",
+    "dask_installed",
+    "LocalPool",
     "CLUSTER_EXTRA",
     "workers_for",
 ]
@@ -156,8 +164,9 @@ def add_options(q, jobs_default: str) -> None:
     q.add_argument("--jobs", type=int, default=None, help=f"cases run at once (default: {jobs_default}; "
                    "on slurm / pbs the workers asked for, default a worker per case)")
     q.add_argument("--scheduler", default="local",
-                   help="local (a Dask cluster on this machine, the default), tcp://HOST:PORT (a running "
-                        "Dask scheduler), slurm or pbs (worker jobs from --cluster-config)")
+                   help="local (a Dask cluster on this machine, the default; without Dask, a pool of local "
+                        "processes), tcp://HOST:PORT (a running Dask scheduler), slurm or pbs (worker jobs "
+                        "from --cluster-config)")
     q.add_argument("--cluster-config", dest="cluster_config", metavar="FILE.toml", default=None,
                    help="queue, cores, memory and walltime of the slurm / pbs jobs (docs/cluster.md)")
 
@@ -165,21 +174,35 @@ def add_options(q, jobs_default: str) -> None:
 CLUSTER_EXTRA = 'pip install "taichi-sph[cluster]"'
 
 
+def dask_installed() -> bool:
+    """Whether Dask's distributed imports (`pip install taichi-sph` leaves it out)."""
+    try:
+        importlib.import_module("distributed")
+    except ImportError:
+        return False
+    return True
+
+
 def require_dask(scheduler: str, kind: str) -> None:
-    """UsageError naming the `cluster` extra when Dask (distributed; dask-jobqueue for SLURM /
-    PBS) is not installed: `pip install taichi-sph` leaves it out."""
+    """UsageError naming the `cluster` extra when a scheduler that is Dask's lacks it: a running
+    scheduler's address needs distributed, SLURM / PBS dask-jobqueue too. --scheduler local
+    needs none: without Dask its cases run in a LocalPool."""
+    if kind == "local":
+        return
     needed = ("distributed", "dask_jobqueue") if kind in ("slurm", "pbs") else ("distributed",)
     for name in needed:
         try:
             importlib.import_module(name)
         except ImportError:
-            raise UsageError(f"--scheduler {scheduler}: sweep, study and hard-cases run their cases on Dask, and "
-                             f"{name} is not installed; install the cluster extra: {CLUSTER_EXTRA}") from None
+            raise UsageError(f"--scheduler {scheduler}: sweep, study and hard-cases run their cases there on "
+                             f"Dask, and {name} is not installed; install the cluster extra: {CLUSTER_EXTRA} "
+                             "(--scheduler local needs none)") from None
 
 
 def check_options(args) -> None:
-    """UsageError for a bad --jobs, --scheduler or --cluster-config pairing, or Dask missing,
-    before anything starts (args without these options pass: the defaults)."""
+    """UsageError for a bad --jobs, --scheduler or --cluster-config pairing, or Dask missing
+    where the scheduler needs it, before anything starts (args without these options pass: the
+    defaults)."""
     jobs = getattr(args, "jobs", None)
     if jobs is not None and jobs < 1:
         raise UsageError(f"--jobs {jobs}: expected at least 1")
@@ -351,13 +374,13 @@ def _worker_threads(worker) -> int:
     return 1
 
 
-def case_env(job: Job, worker=None) -> dict[str, str]:
-    """The environment of a case: this machine's kernel cache and, on the CPU, the worker's
-    threads (each unless the environment already sets it)."""
+def case_env(job: Job, worker=None, threads: int | None = None) -> dict[str, str]:
+    """The environment of a case: this machine's kernel cache and, on the CPU, `threads` (None:
+    the worker's, _worker_threads), each unless the environment already sets it."""
     env = dict(os.environ)
     env.setdefault(CACHE_ENV, kernel_cache_dir())
     if job.cpu and THREADS_ENV not in env:
-        env[THREADS_ENV] = str(_worker_threads(worker))
+        env[THREADS_ENV] = str(threads if threads is not None else _worker_threads(worker))
     return env
 
 
@@ -409,16 +432,17 @@ def _event(worker, name: str, state: str) -> None:
             pass
 
 
-def run_job(job: Job) -> JobResult:
+def run_job(job: Job, threads: int | None = None) -> JobResult:
     """Run one job here (on a Dask worker, or in this process): its command as a subprocess,
-    then its file renamed as the module says. Never raises for a failed command."""
+    then its file renamed as the module says. threads: the case's CPU threads (None: the Dask
+    worker's, case_env). Never raises for a failed command."""
     global _libc
     if _libc is None and sys.platform.startswith("linux"):
         import ctypes
         _libc = ctypes.CDLL(None)  # opened here: the child only calls it (nothing to load after fork)
     worker = _current_worker()
     _event(worker, job.name, "started")
-    env = case_env(job, worker)
+    env = case_env(job, worker, threads)
     where = dict(worker=getattr(worker, "address", ""), host=socket.gethostname(), kernel_cache=env[CACHE_ENV],
                  threads=env.get(THREADS_ENV, "") if job.cpu else "")
     command = job.command()
@@ -534,10 +558,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 @dataclass
 class Session:
-    """A Dask client and what it runs on. description: e.g. 'a local cluster of 2 workers, 1
-    core each'; dashboard: the dashboard's address ('' when the scheduler serves none);
-    one_case_per_worker: every worker holds the `case` resource (else the cases are not
-    restricted, see _worker_threads)."""
+    """A Dask client (or, for --scheduler local without Dask, a LocalPool) and what it runs on.
+    description: e.g. 'a local cluster of 2 workers, 1 core each'; dashboard: the dashboard's
+    address ('' when the scheduler serves none); one_case_per_worker: every worker holds the
+    `case` resource (else the cases are not restricted, see _worker_threads)."""
 
     client: object
     description: str
@@ -573,10 +597,18 @@ def _dashboard(client, local: bool) -> str:
 @contextmanager
 def session(scheduler: str = "local", jobs: int = 1, cluster_config: str | Path | None = None) -> Iterator[Session]:
     """The Dask client for `scheduler` (see the module), closed (with the cluster it started)
-    on leaving. jobs: the workers of a local cluster, or the workers a jobqueue cluster asks
-    for; a running cluster keeps its own. Raises UsageError for a bad scheduler or cluster file."""
+    on leaving; for local without Dask, a LocalPool of `jobs` cases at a time. jobs: the workers
+    of a local cluster, or the workers a jobqueue cluster asks for; a running cluster keeps its
+    own. Raises UsageError for a bad scheduler or cluster file."""
     check_options(SimpleNamespace(jobs=jobs, scheduler=scheduler, cluster_config=cluster_config))
     kind = scheduler_kind(scheduler)
+    if kind == "local" and not dask_installed():
+        pool = LocalPool(jobs)
+        try:
+            yield Session(pool, pool.description, "", one_case_per_worker=True)
+        finally:
+            pool.close()
+        return
     options = load_cluster_config(cluster_config) if cluster_config is not None else None
     from distributed import Client, LocalCluster
 
@@ -614,13 +646,16 @@ def session(scheduler: str = "local", jobs: int = 1, cluster_config: str | Path 
 
 def run_jobs(client, jobs: Sequence[Job], progress: Progress, *, one_case_per_worker: bool = True,
              on_result: Callable[[int, JobResult], None] | None = None) -> list[JobResult]:
-    """Run every job on the client's workers; return their results in the order of `jobs`.
-    on_result(index, result) is called in this thread as each ends, above the progress line.
+    """Run every job on the client's workers (or in a LocalPool's threads: LocalPool.run_jobs);
+    return their results in the order of `jobs`. on_result(index, result) is called in this
+    thread as each ends, above the progress line.
 
     A job is submitted when a worker is free for it (submit_to_free_workers). On
     KeyboardInterrupt (or SIGTERM, e.g. a batch job's time limit, in the main thread): the
     jobs not started are cancelled or never submitted, the running ones are sent SIGINT (interrupt_cases) and
     awaited up to STOP_WAIT_S so that their files are closed resumable, and it is raised again."""
+    if isinstance(client, LocalPool):
+        return client.run_jobs(jobs, progress, on_result=on_result)
     from distributed import wait
 
     restrictions = {RESOURCE: 1} if one_case_per_worker else None
@@ -649,13 +684,7 @@ def run_jobs(client, jobs: Sequence[Job], progress: Progress, *, one_case_per_wo
     def collect(done) -> None:
         for future in done:
             k = futures[future]
-            result = _result_of(future, jobs[k])
-            results[k] = result
-            with progress.lock:
-                progress.clear()
-                if on_result is not None:
-                    on_result(k, result)
-                progress.finished(result.name, result.ok)
+            _ended(progress, results, k, _result_of(future, jobs[k]), on_result)
 
     previous = _raise_on_sigterm()
     progress.show(force=True)
@@ -674,8 +703,7 @@ def run_jobs(client, jobs: Sequence[Job], progress: Progress, *, one_case_per_wo
         client.cancel(queued)
         running = [f for f in pending if f not in queued]
         if running:
-            progress.say(f"{progress.label}: interrupted; stopping {len(running)} running "
-                         f"case{'s' * (len(running) > 1)} (their files are kept to resume)", progress=True)
+            _say_stopping(progress, len(running))
             client.run(interrupt_cases)
             try:
                 wait(running, timeout=STOP_WAIT_S)
@@ -694,6 +722,23 @@ def run_jobs(client, jobs: Sequence[Job], progress: Progress, *, one_case_per_wo
     return results
 
 
+def _ended(progress: Progress, results: list, k: int, result: JobResult,
+           on_result: Callable[[int, JobResult], None] | None) -> None:
+    """A job has ended: its result kept, on_result called and the progress told, above the progress line."""
+    results[k] = result
+    with progress.lock:
+        progress.clear()
+        if on_result is not None:
+            on_result(k, result)
+        progress.finished(result.name, result.ok)
+
+
+def _say_stopping(progress: Progress, running: int) -> None:
+    """The line of an interrupt that stops the `running` cases."""
+    progress.say(f"{progress.label}: interrupted; stopping {running} running case{'s' * (running > 1)} "
+                 "(their files are kept to resume)", progress=True)
+
+
 def _result_of(future, job: Job) -> JobResult:
     from distributed.scheduler import KilledWorker
 
@@ -704,6 +749,73 @@ def _result_of(future, job: Job) -> JobResult:
                          message=f"its worker died each time it ran it ({last_line(str(exc))})")
     except Exception as exc:  # the task itself raised (a bug, a file it could not write) or was cancelled
         return JobResult(job.name, "failed", None, message=f"{type(exc).__name__}: {exc}")
+
+
+# --------------------------------------------------------------------------- without Dask
+
+
+class LocalPool:
+    """--scheduler local where Dask is not installed: `workers` threads of this process, each
+    running one case at a time through run_job (the case's command a subprocess of its own, as
+    on a Dask worker) on cores_per_worker(workers) threads, the next free one taking the next
+    case. run_jobs hands it the jobs; Ctrl-C and SIGTERM stop the cases as on Dask."""
+
+    def __init__(self, workers: int):
+        self.workers = workers
+        self.threads = cores_per_worker(workers)
+        self.executor = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="taichi-sph-case")
+
+    @property
+    def description(self) -> str:
+        return (f"a pool of {self.workers} local process{'es' * (self.workers > 1)} at a time, {self.threads} "
+                f"core{'s' * (self.threads > 1)} each (Dask is not installed)")
+
+    def run_jobs(self, jobs: Sequence[Job], progress: Progress,
+                 on_result: Callable[[int, JobResult], None] | None = None) -> list[JobResult]:
+        """Every job, `workers` at a time; their results in the order of `jobs` (run_jobs)."""
+        def run(job: Job) -> JobResult:
+            progress.started(job.name)
+            try:
+                return run_job(job, self.threads)
+            except Exception as exc:  # run_job itself raised (a bug, a file it could not write)
+                return JobResult(job.name, "failed", None, message=f"{type(exc).__name__}: {exc}")
+
+        results: list[JobResult | None] = [None] * len(jobs)
+        futures = {self.executor.submit(run, job): k for k, job in enumerate(jobs)}
+        pending = set(futures)
+        previous = _raise_on_sigterm()
+        progress.show(force=True)
+        try:
+            while pending:
+                done, pending = wait_for_futures(pending, timeout=TICK_S, return_when=FIRST_COMPLETED)
+                for future in done:
+                    _ended(progress, results, futures[future], future.result(), on_result)
+                progress.show()
+        except KeyboardInterrupt:
+            running = [f for f in pending if not f.cancel()]  # cancel() keeps those not started from starting
+            if running:
+                _say_stopping(progress, len(running))
+                interrupt_cases()
+                done, _ = wait_for_futures(running, timeout=STOP_WAIT_S)
+                for future in done:
+                    _ended(progress, results, futures[future], future.result(), on_result)
+            raise
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+            progress.close()
+        return results
+
+    def close(self) -> None:
+        """Cancel what has not started, kill the cases still running (those that outlived
+        STOP_WAIT_S after an interrupt, as closing a local cluster kills its workers' cases) and
+        wait for the threads."""
+        self.executor.shutdown(wait=False, cancel_futures=True)
+        with _running_lock:
+            for proc in _running.values():
+                if proc.poll() is None:
+                    proc.kill()
+        self.executor.shutdown(wait=True)
 
 
 def _interrupt(signum, frame):
