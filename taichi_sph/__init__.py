@@ -18,7 +18,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from taichi_sph.version import __version__
 
 __all__ = ["__version__", "load_scene", "run", "open", "Run", "Frame", "Frames", "Scene", "UserError", "BlowUp",
            "Interrupted"]
@@ -28,8 +28,8 @@ if TYPE_CHECKING:  # for type checkers and editors; at run time __getattr__ impo
 
 
 def __getattr__(name: str) -> Any:
-    # importlib rather than an import statement: the lower layers import __version__ from this
-    # module, and the layer contract (pyproject.toml) must not read that as their importing the API
+    # importlib rather than an import statement: the layer contract (pyproject.toml) must not read
+    # the package's own module as importing the API
     if name in __all__:
         return getattr(importlib.import_module("taichi_sph.api"), name)
     raise AttributeError(f"module 'taichi_sph' has no attribute {name!r}")

@@ -14,11 +14,11 @@ import math
 import sys
 from pathlib import Path
 
-from taichi_sph import __version__
 from taichi_sph.errors import EXIT_BLOWUP, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UsageError, UserError
 from taichi_sph.platform import awake
 from taichi_sph.render import commands as render_commands
 from taichi_sph.units import MS_PER_S
+from taichi_sph.version import __version__
 
 
 def _parser() -> argparse.ArgumentParser:

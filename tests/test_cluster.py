@@ -163,6 +163,7 @@ job_script_prologue = ["source /opt/venvs/taichi-sph/bin/activate"]
 """
 
 
+@pytest.mark.quick
 def test_the_jobqueue_script_carries_the_configured_options(tmp_path):
     config = tmp_path / "cluster.toml"
     config.write_text(CLUSTER_TOML)
@@ -191,6 +192,7 @@ def test_the_jobqueue_script_carries_the_configured_options(tmp_path):
     assert "--nthreads 2" in worker and "--nworkers 2" in worker and "--resources case=1" in worker
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("text,expected", [
     ("cores = 4\nmemory = '8GB'\nqueu = 'short'\n", "unknown key 'queu'"),
     ("cores = 'four'\nmemory = '8GB'\n", "cores = 'four': expected a whole number"),
@@ -229,6 +231,7 @@ def test_the_kernel_cache_is_where_taichi_keeps_it(monkeypatch):
     assert cluster.case_env(cluster.Job("x", (), "x.log"))[cluster.CACHE_ENV] == "/scratch/ticache"
 
 
+@pytest.mark.quick
 def test_grid_names_and_values():
     cases = sweep.grid_cases(["plate.velocity=4,5.5", "output.plate_map=[25],[5, 5]", "time.scheme=verlet"])
     assert [c.name for c in cases] == [
@@ -288,12 +291,14 @@ def test_a_called_case_is_kept_with_its_inputs(tmp_path):
 # --------------------------------------------------------------------------- without the cluster extra
 
 
-@pytest.mark.parametrize("command", [["sweep", "{out}", "--grid", "time.end=0.001"], ["study", "{out}"],
-                                     ["hard-cases", "--out", "{out}"],
+@pytest.mark.parametrize("command", [["sweep", "{out}", "--grid", "time.end=0.001", "--scheduler", "tcp://127.0.0.1:8786"],
+                                     ["study", "{out}", "--scheduler", "slurm"],
+                                     ["hard-cases", "--out", "{out}", "--scheduler", "pbs"],
                                      ["sweep", "{out}", "--scheduler", "tcp://127.0.0.1:8786"]])
 def test_without_dask_the_cluster_commands_exit_2_naming_the_extra(command, tmp_path, monkeypatch, capsys):
-    """`pip install taichi-sph` leaves Dask out: sweep, study and hard-cases (whatever their
-    --scheduler) exit 2 with one line naming the extra, before any case or file is made.
+    """`pip install taichi-sph` leaves Dask out: sweep, study and hard-cases on a scheduler that
+    needs it (tcp, slurm, pbs) exit 2 with one line naming the extra, before any case or file is
+    made; the local scheduler runs them in a process pool (test_local_pool.py).
     (A None in sys.modules makes `import distributed` raise ImportError, as when it is absent.)"""
     from taichi_sph import cli as command_line
 

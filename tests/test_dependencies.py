@@ -8,6 +8,7 @@ import ast
 import re
 import sys
 
+import pytest
 from conftest import ROOT
 
 from taichi_sph.config.tomlcompat import tomllib
@@ -47,6 +48,7 @@ def third_party_imports(folder):
     return found
 
 
+@pytest.mark.quick
 def test_every_import_of_the_package_is_declared():
     meta = project()
     base = names(meta["dependencies"])
@@ -60,6 +62,7 @@ def test_every_import_of_the_package_is_declared():
             assert DISTRIBUTION[module] in base, f"{module} (imported by {sorted(files)}) is not a dependency"
 
 
+@pytest.mark.quick
 def test_the_base_install_has_no_dask_and_the_test_extra_has_the_cluster_extra():
     meta = project()
     extras = meta["optional-dependencies"]
@@ -79,7 +82,8 @@ def test_the_docs_scripts_imports_are_declared():
 
 def test_run_report_and_render_need_no_dask(tmp_path):
     """The base install's commands with Dask made unimportable (as where the cluster extra is
-    not installed): run and report complete, and a sweep says which extra it needs."""
+    not installed): run and report complete, and a sweep on a scheduler that needs Dask (tcp)
+    says which extra it needs (on the local scheduler it runs in a process pool: test_local_pool.py)."""
     import subprocess
 
     out = tmp_path / "still.h5"
@@ -103,5 +107,5 @@ def test_run_report_and_render_need_no_dask(tmp_path):
     assert done.returncode == 0 and "mid_depth" in done.stdout, done.stderr
     done = taichi_sph("render", "--help")
     assert done.returncode == 0, done.stderr
-    done = taichi_sph("sweep", str(tmp_path / "sweep"))
+    done = taichi_sph("sweep", str(tmp_path / "sweep"), "--scheduler", "tcp://127.0.0.1:8786")
     assert done.returncode == 2 and 'pip install "taichi-sph[cluster]"' in done.stderr, done.stderr

@@ -14,20 +14,28 @@ def _pyplot():
     return plt
 
 
+IMPACT_WINDOW_MS = 1.5  # the left panel: the impact's first instants
+
+
 def plot_probes(run_file, path: str | Path, title: str = "") -> Path:
-    """Every probe's pressure (bar) against time (ms) on one plot."""
+    """Every probe's pressure (bar) against time (ms) on one plot: the impact's first
+    IMPACT_WINDOW_MS on the left, the whole run on the right."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, (impact, whole) = plt.subplots(1, 2, figsize=(10, 4.2), gridspec_kw=dict(width_ratios=(1, 1.6)))
     t_ms = run_file.time * 1e3
-    for name, p in run_file.probes.items():
-        ax.plot(t_ms, p / 1e5, lw=1.0, label=name)
-    ax.set_xlabel("t (ms)")
-    ax.set_ylabel("gauge pressure (bar)")
-    ax.grid(alpha=0.3)
-    ax.legend(ncol=min(5, len(run_file.probes)), fontsize=9)
-    ax.set_title(title or f"{Path(run_file.path).name}: probe pressures")
+    for ax in (impact, whole):
+        for name, p in run_file.probes.items():
+            ax.plot(t_ms, p / 1e5, lw=1.0, label=name)
+        ax.set_xlabel("t (ms)")
+        ax.grid(alpha=0.3)
+    impact.set_xlim(0, min(IMPACT_WINDOW_MS, t_ms[-1]) if len(t_ms) else IMPACT_WINDOW_MS)
+    impact.set_ylabel("gauge pressure (bar)")
+    impact.set_title("the impact", fontsize="medium")
+    whole.set_title("the whole run", fontsize="medium")
+    whole.legend(ncol=min(5, len(run_file.probes)), fontsize=9)
+    fig.suptitle(title or f"{Path(run_file.path).name}: probe pressures", fontsize="medium")
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

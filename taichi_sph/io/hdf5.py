@@ -24,9 +24,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from taichi_sph import __version__
 from taichi_sph.errors import OutputError
 from taichi_sph.platform import awake
+from taichi_sph.version import __version__
 
 
 def check_writable(path: Path, force: bool) -> None:

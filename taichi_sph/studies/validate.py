@@ -47,7 +47,6 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from taichi_sph import __version__
 from taichi_sph.config import scene as scene_mod
 from taichi_sph.errors import EXIT_INTERRUPTED, OutputError, UsageError
 from taichi_sph.io.hdf5 import read_run, same_scene_values
@@ -66,6 +65,7 @@ from taichi_sph.studies.validate_types import (  # noqa: F401 (the goals re-expo
     SceneRun,
     Within,
 )
+from taichi_sph.version import __version__
 
 # --------------------------------------------------------------------------- the registry
 
