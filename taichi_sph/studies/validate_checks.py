@@ -16,7 +16,7 @@ import functools
 import math
 from collections.abc import Callable
 
-from taichi_sph.analysis import dambreak, series
+from taichi_sph.analysis import dambreak, series, splash
 from taichi_sph.analysis import report as run_report
 from taichi_sph.studies import cushion_cases, hard_cases, matrix_results, study, sweep
 from taichi_sph.studies.reference import load_reference, same_aeration
@@ -208,6 +208,50 @@ def _add_still_tank(rows: list[Check], level: str, dx: float, claim: str) -> Non
                       AtMost(0.1), claim))
     rows.append(Check("still tank 2 s: largest speed / sqrt(g H)", level, (run,),
                       hard_case_metric("max_speed_over_sqrt_gh"), AtMost(0.005), claim))
+
+
+EDGE_PROBES_3D = ("P1", "P3", "Y1", "Y3")  # plate3d's probes 0.1 m from the centre on the two axes
+SEED_LATE = 0.028  # the seed's last top view, 28 ms after contact (its Fig. 24)
+
+
+def edge_spread_3d(run: RunResult) -> float:
+    """max / min - 1 of the four edge probes' peaks of a symmetric plate3d run."""
+    peaks = [float(run.probe(n).max()) for n in EDGE_PROBES_3D]
+    return max(peaks) / min(peaks) - 1
+
+
+def centre_over_edges_3d(run: RunResult) -> float:
+    """The centre's peak (P2) over the largest of the four edge probes' peaks."""
+    return float(run.probe("P2").max()) / max(float(run.probe(n).max()) for n in EDGE_PROBES_3D)
+
+
+def splash_height_mm(run: RunResult) -> float:
+    """The splash's height (analysis/splash.py) at the seed's last top view, in mm."""
+    (row,) = splash.splash_report(run.file, [SEED_LATE])
+    return row["height_m"] * 1e3
+
+
+def splash_spread(*runs: RunResult) -> float:
+    """max / min - 1 over the runs of the splash's height and front at 28 ms, the larger of the two."""
+    rows = [splash.splash_report(run.file, [SEED_LATE])[0] for run in runs]
+    spreads = []
+    for key in ("height_m", "front_m"):
+        values = [r[key] for r in rows]
+        if min(values) <= 0:
+            raise ValueError(f"no splash {key[:-2]} at 28 ms in one of the runs")
+        spreads.append(max(values) / min(values) - 1)
+    return max(spreads)
+
+
+def _add_plate3d(rows: list[Check], level: str, dx: float, claim: str) -> None:
+    """plate3d (the accurate preset, to 30 ms after contact) at dx: its symmetry, its centre and its splash."""
+    run = SceneRun("plate3d", (f"resolution.dx={dx!r}",))
+    rows.append(Check(f"plate3d dx = {dx:g}: the four edge probes' peaks, max / min - 1", level, (run,),
+                      edge_spread_3d, AtMost(0.005), claim))
+    rows.append(Check(f"plate3d dx = {dx:g}: P2 peak over the edge probes' largest", level, (run,),
+                      centre_over_edges_3d, AtLeast(1.0), claim))
+    rows.append(Check(f"plate3d dx = {dx:g}: splash height 28 ms after contact (mm)", level, (run,),
+                      splash_height_mm, AtLeast(1.0), claim, unit="mm"))
 
 
 MARTIN_MOYCE = ("tank.water_length=0.3", "tank.water_depth=0.6", "fluid.c0=50", "time.end=0.45")
@@ -493,6 +537,7 @@ def builtin_checks() -> list[Check]:
                "dx = 0.01 and 0.005: worst 17.6 and 20.7 %)")
     _add_gas_piston(rows, "quick", 0.02, (1.0,), 0.02, 0.02, "tests/test_air.py (dx = 0.02: -0.38 %, +0.21 %)")
     _add_air(rows, "quick")
+    _add_plate3d(rows, "quick", 0.04, "tests/test_splash.py (dx = 0.04)")
     # full: the docs' resolutions and goals
     _add_piston(rows, "full", 0.01, {"seed": 0.05, "accurate": 0.02})
     _add_gas_piston(rows, "full", *GAS_PISTON_FULL, 0.05, 0.10, "docs/air.md (within 5 % and 10 %)")
@@ -506,6 +551,10 @@ def builtin_checks() -> list[Check]:
     _add_impulse(rows, "full", 0.02)
     _add_still_tank(rows, "full", None, "docs/hard-cases.md, still-tank-2s")
     _add_front(rows, "full", 0.005, (AtMost(0.05), AtMost(0.05)), "docs/dambreak.md, front within 5 % at dx = 0.005")
+    _add_plate3d(rows, "full", 0.01, "docs/3d.md (the seed's case)")
+    rows.append(Check("plate3d splash at 28 ms, dx = 0.02 against 0.01: max / min - 1 of height and front", "full",
+                      (SceneRun("plate3d", ("resolution.dx=0.02",)), SceneRun("plate3d", ("resolution.dx=0.01",))),
+                      splash_spread, AtMost(0.10), "docs/3d.md, the splash converged within 10 %"))
     rows.append(Check("dam break S1 peak (mbar), dx = 0.00125", "full",
                       (SceneRun("dambreak2d", ("resolution.dx=0.00125", "time.end=0.44")),), wall_peak_mbar("S1"),
                       lobovsky_band_mbar(1), "docs/dambreak.md, S1 inside Lobovsky's band at dx = 0.00125",
