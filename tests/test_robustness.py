@@ -115,10 +115,10 @@ def test_killed_run_leaves_a_readable_file(tmp_path):
         assert f["probes/time"].shape == f["probes/P2"].shape
 
 
-# the accurate preset's lagged symplectic scheme carries its rates between steps in the
-# checkpoint (physics.md §9.6); at C = 0.3, so that step 200 falls well inside the run (its own
-# C = 0.4 ends it near step 205)
-LAGGED = ["--set", "numerics.preset=accurate", "--set", "time.cfl=0.3"]
+# the lagged symplectic scheme carries its rates between steps in the checkpoint (physics.md
+# §9.6): named, on the accurate preset's other keys (whatever scheme the preset comes to choose);
+# at C = 0.3, so that step 200 falls well inside the run (its own C = 0.4 ends it near step 205)
+LAGGED = ["--set", "numerics.preset=accurate", "--set", "time.scheme=symplectic1", "--set", "time.cfl=0.3"]
 
 
 @pytest.mark.parametrize("scheme", [[], LAGGED], ids=["seed", "symplectic1"])
@@ -155,6 +155,7 @@ def test_interrupted_run_resumes_bit_for_bit(tmp_path, scheme):
         assert f.attrs["status"] == "complete"
 
 
+@pytest.mark.quick
 def test_bad_interrupt_step_is_refused(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "taichi_sph", "run", str(SCENES / "hydrostatic2d.toml"),
                            "--set", "time.end=0.002", "--out", str(tmp_path / "x.h5"), "--quiet"], cwd=ROOT,
