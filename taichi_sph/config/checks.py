@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from taichi_sph.config.keys import Probe
-from taichi_sph.config.scene_model import Scene
+from taichi_sph.config.scene_model import SYMMETRY_AXIS_NAMES, Scene
 from taichi_sph.errors import SceneError
 
 # Particle slots are indexed by Taichi i32 fields (sph/particles.py), so no scene may hold more.
@@ -115,6 +115,50 @@ def _check_air(s: Scene) -> None:
                          f"{s.plate.gap + s.plate.thickness + margin:g}")
 
 
+def _check_symmetry(s: Scene) -> None:
+    """resolution.symmetry: horizontal axes the scene has, each named once, and a scene that is
+    symmetric about the plane through the plate's centre across each: a plate on the tank's
+    centre, water over the whole floor, an even number of lattice columns (none on the plane),
+    no air phase. A probe needs no twin: on the dropped side it is read at its mirror point."""
+    names = list(s.resolution.symmetry)
+    given = f"resolution.symmetry = {names!r}"
+    horizontal = SYMMETRY_AXIS_NAMES[:s.dim - 1]
+    expected = " or ".join(repr(list(c)) for c in (("x",), ("y",), ("x", "y"))[:1 if s.dim == 2 else 3])
+    for name in names:
+        if name == "z" or (s.dim == 2 and name == "y"):
+            what = ("the vertical axis" if name == "z"
+                    else "not an axis of a 2D scene (its axes are x and the vertical z)")
+            raise SceneError(f"{given}: {name!r} is {what}; a mirror plane is vertical, across a horizontal axis "
+                             f"(gravity, the floor and the plate's motion are along the vertical); expected {expected}")
+        if name not in horizontal:
+            raise SceneError(f"{given}: unknown axis {name!r}; expected {expected}")
+        if names.count(name) > 1:
+            raise SceneError(f"{given}: the axis {name!r} is named twice; expected {expected}")
+    if s.plate is None:
+        raise SceneError(f"{given}: the scene has no [plate]; the mirror planes pass through the plate's centre "
+                         "(a dam break or a still tank is computed whole: expected resolution.symmetry = [])")
+    if s.air is not None:
+        raise SceneError(f"{given} does not combine with [air] (air.model = {s.air.model!r}): the mirror images "
+                         "are single-phase water; expected resolution.symmetry = [] or no [air]")
+    for axis in s.symmetry_axes:
+        name = SYMMETRY_AXIS_NAMES[axis]
+        extent, centre = s.tank_extent[axis], s.plate_centre[axis]
+        if abs(centre - extent / 2) > 1e-9 * extent:
+            raise SceneError(f"plate.centre = {list(s.plate_centre)!r}: with {given} the plate must sit on the "
+                             f"tank's centre along {name} ({TANK_SIZE_KEYS[axis]} / 2 = {extent / 2:g} m), so "
+                             f"that the scene is symmetric about the plane {name} = {extent / 2:g} m")
+        if s.water_extent[axis] < extent - WATER_EXTENT_SLACK:
+            raise SceneError(f"{WATER_SIZE_KEYS[axis]} = {s.water_extent[axis]!r}: with {given} the water must "
+                             f"fill the tank along {name} ({TANK_SIZE_KEYS[axis]} = {extent!r}), so that it is "
+                             "symmetric about the plate's centre")
+        count = s.lattice_counts[axis]
+        if count % 2:
+            raise SceneError(f"resolution.dx = {s.resolution.dx!r}: with {given} the lattice has {count} columns "
+                             f"along {name} ({TANK_SIZE_KEYS[axis]} / dx rounded), an odd number, so one column "
+                             f"would sit on the mirror plane; expected an even number, e.g. resolution.dx = "
+                             f"{extent / (count + 1):g}")
+
+
 def check_geometry(s: Scene) -> None:
     """Relations between keys that no single key's range can express."""
     _check_dimensions(s)
@@ -125,6 +169,8 @@ def check_geometry(s: Scene) -> None:
         _check_plate(s)
     if s.air is not None:
         _check_air(s)
+    if s.resolution.symmetry:
+        _check_symmetry(s)
     if s.fluid.mixture == "bubbly":
         _check_bubbly(s)
     _check_scheme(s)

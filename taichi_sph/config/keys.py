@@ -49,6 +49,12 @@ class Resolution:
     skin_over_dx: float = key(0.3, doc="neighbour-list skin over particle spacing: lists hold the pairs within "
                                        "2h + skin and are rebuilt when particles (or the plate) have moved far "
                                        "enough to use it up (0: rebuilt every step)", ge=0.0, le=2.0)
+    symmetry: tuple[str, ...] = key((), doc="mirror planes through the plate's centre, by the horizontal axis "
+                                            "they cut: ['x'] (2D or 3D), ['y'] or ['x', 'y'] (3D); only the part "
+                                            "of the tank on the high side of each plane is computed, its particles "
+                                            "mirrored in the plane, and probes, frames and the plate map are given "
+                                            "for the whole tank; needs a plate on the tank's centre along each "
+                                            "axis named (empty: off, the whole tank)")
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ key, the value and what was expected. `--set section.key=value` overrides go thr
     [scene]       name, dim (2 or 3), description
     [tank]        length (x), width (y, 3D only), water_depth, height (top of the domain),
                   water_length, water_width (the still water's extent; default the whole floor)
-    [resolution]  dx, h_over_dx, skin_over_dx
+    [resolution]  dx, h_over_dx, skin_over_dx, symmetry (mirror planes through the plate's centre)
     [fluid]       rho0, c0 (m/s, or "brennen"), aeration, mixture ("fixed_c0" or "bubbly"), gamma,
                   viscosity, gravity, initial_speed, ...
     [plate]       optional: width, depth (3D), thickness, centre, gap, velocity, velocity_table
@@ -78,7 +78,9 @@ def _name(text: str) -> str:
 
 def _expect(meta: dict, annotation: str) -> str:
     parts = []
-    if "tuple" in annotation:
+    if "tuple[str" in annotation:
+        parts.append("a list of strings")
+    elif "tuple" in annotation:
         parts.append("a list of numbers")
     elif "bool" in annotation:
         parts.append("true or false")
@@ -112,6 +114,10 @@ def _coerce(where: str, value: Any, f: dataclasses.Field) -> Any:
     bad = SceneError(f"{where} = {_show(value)}: expected {_expect(meta, annotation)}")
     if value is None:
         return None
+    if "tuple[str" in annotation:  # names (resolution.symmetry's axes): what they may be is a check's
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise bad
+        return tuple(value)
     if "tuple" in annotation:
         if not isinstance(value, (list, tuple)) or not all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):

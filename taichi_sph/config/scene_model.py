@@ -32,6 +32,9 @@ from taichi_sph.config.keys import (
     Time,
 )
 
+# resolution.symmetry's axis names, by axis: x, then y (3D); the vertical axis has no mirror plane
+SYMMETRY_AXIS_NAMES = ("x", "y")
+
 
 def brennen_sound_speed(alpha: float, p: float, k: float = 1.0, rho_liquid: float = 1000.0,
                         rho_gas: float = 1.2) -> float:
@@ -103,6 +106,26 @@ class Scene:
     def tank_extent(self) -> tuple[float, ...]:
         """Horizontal tank sizes (x) or (x, y)."""
         return (self.tank.length,) if self.dim == 2 else (self.tank.length, self.tank.width)
+
+    @property
+    def symmetry_axes(self) -> tuple[int, ...]:
+        """The horizontal axes (0: x, 1: y) of resolution.symmetry's mirror planes, in order; ()
+        when the whole tank is computed. Each plane passes through the plate's centre, and only
+        the part of the tank on its high side is computed (docs/physics.md §8.7)."""
+        return tuple(sorted({SYMMETRY_AXIS_NAMES.index(n) for n in self.resolution.symmetry
+                             if n in SYMMETRY_AXIS_NAMES[:self.dim - 1]}))
+
+    @property
+    def domain_low(self) -> tuple[float, ...]:
+        """Per horizontal axis the low face of the computed domain: the wall at 0, or a mirror
+        plane's position (the plate's centre) on an axis of resolution.symmetry."""
+        axes = self.symmetry_axes
+        return tuple(float(self.plate_centre[a]) if a in axes else 0.0 for a in range(self.dim - 1))
+
+    def whole(self) -> Scene:
+        """This scene with resolution.symmetry off: the whole tank (what a symmetric run's
+        frames hold, Simulation.frame)."""
+        return dataclasses.replace(self, resolution=dataclasses.replace(self.resolution, symmetry=()))
 
     @property
     def water_extent(self) -> tuple[float, ...]:
@@ -267,7 +290,9 @@ class Scene:
         water's base: the floor, or an air layer beneath it).
 
         A submerged plate (negative gap) displaces the lattice sites within dx/2 of its box, so
-        that no particle starts inside it or closer to a face than the lattice spacing allows."""
+        that no particle starts inside it or closer to a face than the lattice spacing allows.
+        With resolution.symmetry, only the sites on the high side of each mirror plane (half or
+        a quarter of the block, in the same order)."""
         axes = [(np.arange(n) + 0.5) * s for n, s in zip(self.lattice_counts, self.lattice_spacing)]
         grids = np.meshgrid(*axes, indexing="ij")
         pos = np.stack([g.ravel(order="F") for g in grids], axis=1)
@@ -277,4 +302,7 @@ class Scene:
             centre = np.array(self.plate_centre + (self.plate_bottom0 + self.plate.thickness / 2,))
             reach = np.array(self.plate_half_size) + self.resolution.dx / 2
             pos = pos[~np.all(np.abs(pos - centre) < reach, axis=1)]
+        low = self.domain_low if self.symmetry_axes else ()
+        for a in self.symmetry_axes:
+            pos = pos[pos[:, a] > low[a]]  # the high side of the mirror plane (none sits on it: checks)
         return pos

@@ -51,6 +51,8 @@ def check_writable(path: Path, force: bool) -> None:
 
 def _attr(value):
     if isinstance(value, (tuple, list)):
+        if value and all(isinstance(v, str) for v in value):  # names (resolution.symmetry's axes): "x,y"
+            return ",".join(value)
         return np.asarray(value, dtype=float)
     return value
 

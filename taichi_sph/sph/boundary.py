@@ -26,12 +26,22 @@ docs/physics.md §8):
   side of f, and any other pair is cut when the segment between the two crosses the plate.
 
 The tank is open at the top: walls at x = 0, length (and y = 0, width in 3D), floor at z = 0.
+
+With resolution.symmetry (docs/physics.md §8.7) the low face of each axis named is a mirror
+plane through the plate's centre instead of the wall at 0, and only the tank on its high side
+is computed. The plane's mirror is the tank's (Eq. 8.1: position mirrored, normal velocity
+negated, density and mass copied), so the tank's masks give every image, edge and corner
+included, but a ghost mirrored in planes only (SYMMETRY_GHOST) is the fluid twin it stands
+for, not a wall; one mirrored in a plane and a wall is the twin's wall ghost (TANK_GHOST).
+The twin's plate ghosts are composite kinds: the source mirrored in a subset of the planes,
+then in a plate face (composite_kind). Contact reflects at a plane without failing: a
+particle through it swaps places with its twin.
 """
 
 
 import taichi as ti
 
-from taichi_sph.sph.particles import FLUID, PARKED, PLATE_GHOST, TANK_GHOST, key_stride
+from taichi_sph.sph.particles import FLUID, PARKED, PLATE_GHOST, SYMMETRY_GHOST, TANK_GHOST, key_stride
 
 
 @ti.data_oriented
@@ -41,7 +51,12 @@ class Boundaries:
         self.dim = scene.dim
         self.support = 2.0 * scene.h
         self.walls = tuple(scene.tank_extent)  # high walls of the horizontal axes
-        self.key_stride = key_stride(scene.dim)
+        # resolution.symmetry: the axes whose low face is a mirror plane (at lows[a], the plate's
+        # centre) instead of the wall at 0
+        self.symmetry = tuple(scene.symmetry_axes)
+        self.symmetric = bool(self.symmetry)
+        self.lows = tuple(scene.domain_low)
+        self.key_stride = key_stride(scene.dim, len(self.symmetry))
         self.has_plate = scene.plate is not None
         self.hydrostatic_ghosts = scene.boundary.ghost_pressure == "hydrostatic"
         self.mirror_plate_velocity = scene.boundary.plate_ghost_velocity == "mirror"
@@ -144,11 +159,16 @@ class Boundaries:
         Returns (x, u, crossed_too_far)."""
         too_far = False
         for a in ti.static(range(self.dim)):
-            if x[a] < 0.0:
-                if -x[a] > self.reflect_depth:
-                    too_far = True
-                x[a] = -x[a]
-                u[a] = -u[a]
+            if ti.static(a in self.symmetry):
+                if x[a] < self.lows[a]:  # through a mirror plane: it swaps places with its twin
+                    x[a] = 2.0 * self.lows[a] - x[a]
+                    u[a] = -u[a]
+            else:
+                if x[a] < 0.0:
+                    if -x[a] > self.reflect_depth:
+                        too_far = True
+                    x[a] = -x[a]
+                    u[a] = -u[a]
             if ti.static(a < self.dim - 1):
                 if x[a] > self.walls[a]:
                     if x[a] - self.walls[a] > self.reflect_depth:
@@ -222,11 +242,18 @@ class Boundaries:
                 near, _ = self.tank_faces_near(x, self.support + margin)
                 for mask in ti.static(range(1, 2 ** self.dim)):
                     if self.mask_near(mask, near):
-                        self.emit(i, TANK_GHOST, mask)
+                        self.emit(i, self.mask_tag(mask, x), mask)
                 if ti.static(self.has_plate):
                     for face in ti.static(range(2 * self.dim)):
                         if self.facing_plate(face, x, lo, hi, margin):
                             self.emit(i, PLATE_GHOST + face, 2 ** self.dim + face)
+                if ti.static(self.has_plate and self.symmetric):  # the twins' plate ghosts
+                    for sub in ti.static(range(1, 2 ** len(self.symmetry))):
+                        if self.near_planes(sub, x, self.support + margin):
+                            twin, _ = self.twin(sub, x, x)
+                            for face in ti.static(self.composite_faces(sub)):
+                                if self.facing_plate(face, twin, lo, hi, margin):
+                                    self.emit(i, PLATE_GHOST + face, ti.static(self.composite_kind(sub, face)))
 
     @ti.func
     def refresh_ghosts(self, plate_bottom, plate_speed, park: ti.template()):
@@ -264,6 +291,14 @@ class Boundaries:
                             v[a] = 2.0 * wall_velocity - u[a]  # Eq. 8.2 (the seed)
                         else:
                             v[a] = wall_velocity  # Eq. 8.3 (plate_ghost_velocity = "plate")
+            if ti.static(self.has_plate and self.symmetric):
+                for sub in ti.static(range(1, 2 ** len(self.symmetry))):
+                    for face in ti.static(self.composite_faces(sub)):
+                        if kind == ti.static(self.composite_kind(sub, face)):  # Eq. 8.7: the twin's plate ghost
+                            twin, twin_u = self.twin(sub, x, u)
+                            wanted = self.near_planes(sub, x, self.support) and self.facing_plate(face, twin, lo,
+                                                                                                   hi, 0.0)
+                            g, v = self.plate_image(face, twin, twin_u, lo, hi, plate_speed)
             if ti.static(park):
                 if not wanted:
                     g = ti.Vector.zero(self.p.real, self.dim) + PARKED
@@ -277,14 +312,113 @@ class Boundaries:
         near = ti.Vector.zero(ti.i32, self.dim)
         wall = ti.Vector.zero(self.p.real, self.dim)
         for a in ti.static(range(self.dim)):
-            if x[a] < reach:
-                near[a] = 1
-            if ti.static(a < self.dim - 1):
-                if self.walls[a] - x[a] < reach:
+            if ti.static(a in self.symmetry):  # the low face is the mirror plane
+                if x[a] - self.lows[a] < reach or self.walls[a] - x[a] < reach:
                     near[a] = 1
-                if x[a] > 0.5 * self.walls[a]:
+                wall[a] = self.lows[a]
+                if not self.on_plane_side(x, a):
                     wall[a] = self.walls[a]
+            else:
+                if x[a] < reach:
+                    near[a] = 1
+                if ti.static(a < self.dim - 1):
+                    if self.walls[a] - x[a] < reach:
+                        near[a] = 1
+                    if x[a] > 0.5 * self.walls[a]:
+                        wall[a] = self.walls[a]
         return near, wall
+
+    # -- symmetry planes (resolution.symmetry) ------------------------------------------------
+    @ti.func
+    def on_plane_side(self, x, a: ti.template()):
+        """Is x nearer axis a's mirror plane than the wall opposite it (so mirrored in the plane)?"""
+        return x[a] <= 0.5 * (self.lows[a] + self.walls[a])
+
+    @ti.func
+    def mask_tag(self, mask: ti.template(), x):
+        """The tag of x's tank ghost of `mask`: SYMMETRY_GHOST when every face of the mask is a
+        mirror plane (the ghost is a fluid twin), else TANK_GHOST (a wall's ghost, maybe a twin's)."""
+        tag = TANK_GHOST
+        if ti.static(self.planes_only(mask)):
+            image = True
+            for a in ti.static(self.symmetry):
+                if ti.static((mask >> a) & 1):
+                    if not self.on_plane_side(x, a):
+                        image = False
+            if image:
+                tag = SYMMETRY_GHOST
+        return tag
+
+    def planes_only(self, mask: int) -> bool:
+        """Are all the faces of tank mask `mask` (one bit per axis) on axes with a mirror plane?"""
+        return self.symmetric and all(a in self.symmetry for a in range(self.dim) if (mask >> a) & 1)
+
+    def plane_axes(self, sub: int) -> tuple[int, ...]:
+        """The axes of the planes in subset `sub` (bit b: the plane of axis symmetry[b])."""
+        return tuple(a for b, a in enumerate(self.symmetry) if (sub >> b) & 1)
+
+    def composite_faces(self, sub: int) -> tuple[int, ...]:
+        """The plate faces whose ghosts of a twin across the planes of `sub` a computed particle
+        can see: those along the other axes (the twin of a particle facing a face across a
+        plane faces the opposite face, whose ghosts are seen only from the side not computed)."""
+        return tuple(f for f in range(2 * self.dim) if f // 2 not in self.plane_axes(sub))
+
+    def composite_kind(self, sub: int, face: int) -> int:
+        """The kind of a ghost of plate face `face` of the twin across the planes of `sub`."""
+        return 2 ** self.dim + 2 * self.dim * sub + face
+
+    @ti.func
+    def near_planes(self, sub: ti.template(), x, reach):
+        """Is x within `reach` of every plane of subset `sub`?"""
+        near = True
+        for a in ti.static(self.plane_axes(sub)):
+            if x[a] - self.lows[a] >= reach:
+                near = False
+        return near
+
+    @ti.func
+    def twin(self, sub: ti.template(), x, u):
+        """The twin of a particle at x moving at u across the planes of subset `sub`: x mirrored
+        in each plane, its normal velocity negated (Eq. 8.5)."""
+        for a in ti.static(self.plane_axes(sub)):
+            x[a] = 2.0 * self.lows[a] - x[a]
+            u[a] = -u[a]
+        return x, u
+
+    @ti.func
+    def plate_image(self, face: ti.template(), x, u, lo, hi, plate_speed):
+        """A particle at x moving at u mirrored in plate face `face` (Eq. 8.2, 8.3)."""
+        a = ti.static(face // 2)
+        plane = lo[a] if ti.static(face % 2 == 0) else hi[a]
+        wall_velocity = -plate_speed if ti.static(a == self.dim - 1) else 0.0
+        x[a] = 2.0 * plane - x[a]
+        if ti.static(self.mirror_plate_velocity):
+            u[a] = 2.0 * wall_velocity - u[a]
+        else:
+            u[a] = wall_velocity
+        return x, u
+
+    @ti.func
+    def source_twin(self, slot, source):
+        """(x, u) of the fluid particle ghost `slot` mirrors in a wall or the plate: its source,
+        or for an image across planes (a tank mask's plane faces, a composite kind) the
+        source's twin there, from which the wall's Riemann problem is solved (Eq. 8.6, 8.8)."""
+        x = self.p.position[source]
+        u = self.p.velocity[source]
+        kind = self.p.key[slot] - source * self.key_stride
+        planes = 0  # bit b: mirrored in the plane of axis symmetry[b]
+        if kind < 2 ** self.dim:
+            for b in ti.static(range(len(self.symmetry))):
+                if (kind >> self.symmetry[b]) & 1 and self.on_plane_side(x, self.symmetry[b]):
+                    planes |= 1 << b
+        else:
+            planes = (kind - 2 ** self.dim) // (2 * self.dim)
+        for b in ti.static(range(len(self.symmetry))):
+            a = ti.static(self.symmetry[b])
+            if (planes >> b) & 1:
+                x[a] = 2.0 * self.lows[a] - x[a]
+                u[a] = -u[a]
+        return x, u
 
     @ti.func
     def mask_near(self, mask: ti.template(), near):

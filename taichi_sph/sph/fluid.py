@@ -55,7 +55,7 @@ import taichi as ti
 from taichi_sph.sph import eos
 from taichi_sph.sph.kernel import normalisation, wendland_f, wendland_w
 from taichi_sph.sph.mixture import BubblyWater
-from taichi_sph.sph.particles import FLUID, PLATE_GHOST, RETIRED, TANK_GHOST
+from taichi_sph.sph.particles import FLUID, PLATE_GHOST, RETIRED, SYMMETRY_GHOST, TANK_GHOST
 from taichi_sph.sph.sound_speed import SoundSpeedValues
 
 SCHEDULES = ("full", "striped")
@@ -109,6 +109,9 @@ class FluidModel:
         self.eta2 = 0.01 * scene.h ** 2
         self.has_plate = scene.plate is not None
         self.hydrostatic_ghosts = scene.boundary.ghost_pressure == "hydrostatic"
+        # resolution.symmetry: images across its planes (SYMMETRY_GHOST) are fluid in every rule
+        # below, and a wall's Riemann problem is solved with the twin a ghost mirrors (§8.7)
+        self.symmetric = bool(scene.symmetry_axes)
         self.min_volume_fraction = 0.5  # interpolation shows "no water" below half a kernel sum
         self.striped = schedule == "striped"
         if self.striped:  # each fluid slot's sums (sorted order), one record per slot
@@ -219,16 +222,29 @@ class FluidModel:
                 rho = self.p.density[s]
                 p = self.pressure(rho)
                 if ti.static(self.hydrostatic_ghosts):
-                    if tag != FLUID:
+                    wall_ghost = tag != FLUID
+                    if ti.static(self.symmetric):  # an image is fluid (and level with its source)
+                        wall_ghost = wall_ghost and tag != SYMMETRY_GHOST
+                    if wall_ghost:
                         wall_accel = plate_accel if tag >= PLATE_GHOST else 0.0  # downward
                         dz = self.p.position[i][self.dim - 1] - self.p.position[s][self.dim - 1]
                         p += rho * (wall_accel - self.gravity) * dz  # Eq. 8.4
                 if ti.static(self.riemann_plate):
                     if tag >= PLATE_GHOST:
-                        p = self.riemann_ghost_pressure(i, s, rho, p, self.mirror_plate, self.water_sound_speed(rho))
+                        if ti.static(self.symmetric):  # a twin's ghost: the twin's Riemann problem
+                            x_s, u_s = self.bnd.source_twin(i, s)
+                            p = self.riemann_ghost_pressure_at(i, x_s, u_s, rho, p, self.mirror_plate,
+                                                               self.water_sound_speed(rho))
+                        else:
+                            p = self.riemann_ghost_pressure(i, s, rho, p, self.mirror_plate,
+                                                            self.water_sound_speed(rho))
                 if ti.static(self.riemann_tank):
                     if tag == TANK_GHOST:  # the tank's ghosts always carry the mirror
-                        p = self.riemann_ghost_pressure(i, s, rho, p, True, self.water_sound_speed(rho))
+                        if ti.static(self.symmetric):
+                            x_s, u_s = self.bnd.source_twin(i, s)
+                            p = self.riemann_ghost_pressure_at(i, x_s, u_s, rho, p, True, self.water_sound_speed(rho))
+                        else:
+                            p = self.riemann_ghost_pressure(i, s, rho, p, True, self.water_sound_speed(rho))
                 self.p.density_s[k] = rho
                 self.p.inv_density_s[k] = 1.0 / rho
                 self.p.pressure_s[k] = p
@@ -243,13 +259,20 @@ class FluidModel:
         compressed; once the water moves with the plate, w = 0 and p* = p. With the mirrored
         ghost velocity in the continuity equation this is the wall of Zhang, Hu & Adams (2017).
         p* is held at the cavitation floor where there is one. c0 is the source's sound speed."""
-        e = self.p.position[source] - self.p.position[ghost]
+        return self.riemann_ghost_pressure_at(ghost, self.p.position[source], self.p.velocity[source], rho, p,
+                                              mirrored, c0)
+
+    @ti.func
+    def riemann_ghost_pressure_at(self, ghost, x_source, u_source, rho, p, mirrored: ti.template(), c0):
+        """riemann_ghost_pressure with the fluid particle the ghost mirrors at x_source, moving at
+        u_source: its source, or the source's twin across symmetry planes (Boundaries.source_twin)."""
+        e = x_source - self.p.position[ghost]
         r = e.norm()
         wall = p
         if r > 0.0:  # Eq. 10.4
             # w = (V_wall - u) . e, the speed at which the wall closes on its source: the ghost
             # carries V_wall (plate rule) or its mirror 2 V_wall - u (seed's rule) along e
-            w = (self.p.velocity[ghost] - self.p.velocity[source]).dot(e) / r
+            w = (self.p.velocity[ghost] - u_source).dot(e) / r
             if ti.static(mirrored):
                 w *= 0.5
             wall = p + rho * c0 * w
@@ -294,8 +317,12 @@ class FluidModel:
             gap = self.p.density_s[j] - rho_i
             if ti.static(self.hydrostatic_diffusion):  # Eq. 10.5: fluid pairs, less the still tank's gap
                 gap -= self.acoustic.hydrostatic_gradient[None] * x_ij[self.dim - 1]
-                if self.p.tag_s[j] != FLUID:
-                    gap = 0.0
+                if ti.static(self.symmetric):  # a symmetry image is its fluid twin
+                    if self.p.tag_s[j] != FLUID and self.p.tag_s[j] != SYMMETRY_GHOST:
+                        gap = 0.0
+                else:
+                    if self.p.tag_s[j] != FLUID:
+                        gap = 0.0
             diffusion_i = -gap * f * inv_rho_j
             diffusion_j = gap * f * inv_rho_i
         return continuity, momentum, diffusion_i, diffusion_j

@@ -15,9 +15,12 @@ Two orders live side by side:
   (GPU backends) each attribute is an array of its own, which a warp reads coalesced.
 
 Tags say what a slot holds: fluid, a retired fluid particle (left the domain), a ghost of
-the tank, or a ghost of plate face f (PLATE_GHOST + f, faces numbered 2*axis + side).
+the tank, a ghost of plate face f (PLATE_GHOST + f, faces numbered 2*axis + side), or, with
+resolution.symmetry, a symmetry image: a fluid particle's mirror in a symmetry plane, which
+stands for its twin on the side not computed and counts as fluid in every pair rule (its own
+negative tag, so that no wall test, `tag == TANK_GHOST` or `tag >= PLATE_GHOST`, takes it).
 A ghost's `source` is the fluid particle it mirrors; a fluid particle's source is itself.
-The within-cell ordering key, source * KEY_STRIDE + ghost kind, is the same from run to run.
+The within-cell ordering key, source * key_stride + ghost kind, is the same from run to run.
 """
 
 
@@ -27,12 +30,15 @@ FLUID = 0
 RETIRED = -1
 TANK_GHOST = 1
 PLATE_GHOST = 2
+SYMMETRY_GHOST = -2
 PARKED = 1.0e6  # m: a ghost parked here (not wanted now) fails every distance test
 
 
-def key_stride(dim: int) -> int:
-    """Room for every ghost kind of one source: tank mirror masks 1..2^d-1, then plate faces."""
-    return 2 ** dim + 2 * dim
+def key_stride(dim: int, planes: int = 0) -> int:
+    """Room for every ghost kind of one source: tank mirror masks 1..2^d-1, then plate faces,
+    then (with `planes` symmetry planes) the plate faces of each non-empty subset of the planes'
+    images (boundary.Boundaries.composite_kind)."""
+    return 2 ** dim + 2 * dim * 2 ** planes
 
 
 @ti.data_oriented

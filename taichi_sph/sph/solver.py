@@ -95,13 +95,16 @@ class StepInfo:
 
 
 def ghost_capacity_for(scene) -> int:
-    """Ghost slots to allocate: twice what the initial state needs at the tank, plus the
-    plate's faces swept by a full kernel support, plus slack; overflow stops the run."""
+    """Ghost slots to allocate: twice what the initial state needs at the tank (and at the
+    symmetry planes, resolution.symmetry), plus the plate's faces swept by a full kernel
+    support (for each subset of the planes: the twins' plate ghosts), plus slack; overflow
+    stops the run."""
     pos = scene.fluid_lattice() if scene.air is None else air.initial_state(scene)[0]
     support = 2 * scene.h
+    low = scene.domain_low + (0.0,)
     near = np.zeros((len(pos), scene.dim), dtype=bool)
     for a in range(scene.dim):
-        near[:, a] = pos[:, a] < support
+        near[:, a] = pos[:, a] - low[a] < support
         if a < scene.dim - 1:
             near[:, a] |= scene.tank_extent[a] - pos[:, a] < support
     tank = int(np.sum(2 ** near.sum(axis=1) - 1))
@@ -112,7 +115,26 @@ def ghost_capacity_for(scene) -> int:
         for a in range(scene.dim):
             face = np.prod([2 * half[b] / scene.resolution.dx + 2 for b in range(scene.dim) if b != a])
             plate += 2 * int(face) * layers
+    plate *= 2 ** len(scene.symmetry_axes)
     return 2 * tank + 2 * plate + 1024
+
+
+def mirror_frame(scene, frame: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A frame of the computed part of a symmetric scene (resolution.symmetry) as the whole
+    tank's: its rows, then for each non-empty subset of the mirror planes (in the order of
+    the subsets' bits, x first) the rows mirrored in those planes (position reflected, the
+    normal velocity negated, the rest copied): 2 or 4 times the rows, the whole scene's count."""
+    axes, low = scene.symmetry_axes, scene.domain_low
+    parts = {k: [v] for k, v in frame.items()}
+    for sub in range(1, 2 ** len(axes)):
+        position, velocity = frame["position"].copy(), frame["velocity"].copy()
+        for b, a in enumerate(axes):
+            if (sub >> b) & 1:
+                position[:, a] = 2 * low[a] - position[:, a]
+                velocity[:, a] = -velocity[:, a]
+        for k, v in frame.items():
+            parts[k].append(position if k == "position" else velocity if k == "velocity" else v)
+    return {k: np.concatenate(v) for k, v in parts.items()}
 
 
 @ti.data_oriented
@@ -136,7 +158,7 @@ class Simulation:
         self.particles = Particles(scene.dim, scene.n_fluid, cap, self.real, packed=packed)
         support = 2.0 * scene.h
         self.skin = scene.skin
-        lower = (-support,) * scene.dim
+        lower = tuple(low - support for low in scene.domain_low) + (-support,)  # the computed part of the tank
         upper = tuple(e + support for e in scene.tank_extent) + (scene.tank.height + support,)
         # cells span the lists' reach, so point queries (probes, the renderer) between builds
         # still find every particle within 2h among the cells binned at the build
@@ -254,7 +276,7 @@ class Simulation:
         p.tag.from_numpy(tags)
         ids = np.arange(cap, dtype=np.int32)
         p.source.from_numpy(ids)
-        p.key.from_numpy(ids * key_stride(self.dim))
+        p.key.from_numpy(ids * key_stride(self.dim, len(self.scene.symmetry_axes)))
         p.retired_count[None] = int(np.sum(np.asarray(tag) == RETIRED))
 
     def state(self) -> dict[str, np.ndarray]:
@@ -277,11 +299,16 @@ class Simulation:
         return state
 
     def frame(self) -> dict[str, np.ndarray]:
-        """Fluid particles for output: position, velocity, density, pressure (Pa gauge), active."""
+        """Fluid particles for output: position, velocity, density, pressure (Pa gauge), active.
+        With resolution.symmetry, the whole tank's: the computed particles, then their twins
+        across each non-empty subset of the planes (mirror_frame)."""
         st = self.state()
         pressure = air.frame_pressure(self.scene, st["density"].astype(float))
-        return dict(position=st["position"], velocity=st["velocity"], density=st["density"],
-                    pressure=pressure.astype(self.np_real), active=(st["tag"] == FLUID).astype(np.uint8))
+        frame = dict(position=st["position"], velocity=st["velocity"], density=st["density"],
+                     pressure=pressure.astype(self.np_real), active=(st["tag"] == FLUID).astype(np.uint8))
+        if self.scene.symmetry_axes:
+            frame = mirror_frame(self.scene, frame)
+        return frame
 
     # -- the step ---------------------------------------------------------------------------
     @ti.func
@@ -519,7 +546,8 @@ class Simulation:
 
         The plate map's rows of every `plate_map_every`-th step are kept for take_plate_maps()."""
         rows = self.probe_rows
-        buffer = self.probes.buffer.to_numpy()[:rows].astype(float) if rows else np.zeros((0, self.probes.n))
+        buffer = self.probes.take(self.probes.buffer.to_numpy()[:rows].astype(float)) if rows \
+            else np.zeros((0, self.probes.n))
         values = buffer[:, : self.probes.n]
         if self.probes.map_points:
             for k, step in enumerate(self.probe_steps):
