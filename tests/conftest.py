@@ -13,6 +13,9 @@ from taichi_sph.platform import backend
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ROOT / "scenes"
 ALL_ARCHES = ("cpu", "vulkan", "cuda", "metal")
+# The backends of the `arch` fixture with the cpu one in the quick tier (`pytest -m quick`):
+# @pytest.mark.parametrize("arch", QUICK_ON_CPU, indirect=True) on a test that takes `arch`.
+QUICK_ON_CPU = [pytest.param("cpu", marks=pytest.mark.quick), *ALL_ARCHES[1:]]
 _available: dict[str, bool] = {}
 
 

@@ -28,6 +28,7 @@ P0 = 101325.0
 # -- the theory --------------------------------------------------------------------------
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("s,expected", [(1.0, 3.57), (3.0, 9.84)])
 def test_gas_piston_peak_matches_the_published_values(s, expected):
     assert gas_piston.peak_ratio(s) == pytest.approx(expected, abs=0.005)
@@ -59,6 +60,7 @@ def test_gas_piston_theory_refuses_non_physical_input():
 # -- the phases' equations ---------------------------------------------------------------
 
 
+@pytest.mark.quick
 def test_air_equation_of_state_and_its_inverse():
     assert air.air_sound_speed(1.2, P0, 1.4) == pytest.approx(343.8, abs=0.1)
     assert air.air_pressure_np(1.2, 1.2, P0, 1.4) == 0.0
@@ -68,6 +70,7 @@ def test_air_equation_of_state_and_its_inverse():
     assert air.air_pressure_np(air.air_density_np(p, 1.2, P0, 1.4), 1.2, P0, 1.4) == pytest.approx(p)
 
 
+@pytest.mark.quick
 def test_interface_riemann_state_is_the_soft_phase_pressure_and_the_stiff_phase_velocity():
     z_w, z_a = 1000.0 * 1480.0, 1.2 * 343.8
     p_star = air.interface_pressure_np(5e4, 2e3, z_w, z_a)  # water at 0.5 bar against air at 20 mbar
@@ -103,6 +106,7 @@ def test_gas_piston_scene_reaches_its_three_values():
     assert s.air_particle_mass == pytest.approx(1.2 * s.resolution.dx ** 2)
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("override,match", [
     ("air.model=bubbles", "air.model"),
     ("air.layer=-0.1", "air.layer"),

@@ -27,6 +27,7 @@ def test_find_peak_triangle_and_ties():
     assert series.find_peak([0, 1, 2, 3], [0, 3, 1, 3]).index == 1  # first on ties
 
 
+@pytest.mark.quick
 def test_triangle_bounds_and_impulse():
     t, p = triangle()
     f = 0.1
@@ -104,6 +105,7 @@ def test_acoustic_theory():
     assert series.acoustic_theory(RHO0, C0, V) == pytest.approx(THEORY, rel=1e-12)
 
 
+@pytest.mark.quick
 def test_acoustic_plateau_matches_theory():
     t, p = plateau()
     chk = series.acoustic_check(t, p, RHO0, C0, V, HALF)
@@ -194,6 +196,7 @@ BAD_SERIES = {
 }
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("fn", SERIES_FUNCTIONS.values(), ids=SERIES_FUNCTIONS.keys())
 @pytest.mark.parametrize("problem", BAD_SERIES.keys())
 def test_series_validation(fn, problem):
@@ -202,6 +205,7 @@ def test_series_validation(fn, problem):
         fn(t, p)
 
 
+@pytest.mark.quick
 def test_parameter_validation():
     t, p = triangle()
     with pytest.raises(ValueError, match="threshold_fraction"):

@@ -36,6 +36,7 @@ def cli_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.quick
 def test_importing_the_package_starts_nothing_heavy():
     code = ("import sys, taichi_sph; "
             "heavy = [m for m in ('taichi', 'h5py', 'matplotlib', 'numpy') if m in sys.modules]; "
@@ -105,6 +106,7 @@ def test_open_reads_an_interrupted_file(tmp_path, cpu):
     assert len(run.frames) >= 1 and run.report(figures=False)["status"] == "interrupted"
 
 
+@pytest.mark.quick
 def test_bad_overrides_raise_the_command_lines_error(tmp_path):
     with pytest.raises(SceneError, match=r"plate\.velocity = -1: expected a number >= 0") as api:
         taichi_sph.load_scene("plate2d", {"plate.velocity": -1})

@@ -33,6 +33,7 @@ def wait_until(condition, seconds: float = 10.0) -> bool:
     return condition()
 
 
+@pytest.mark.quick
 def test_modes(monkeypatch):
     monkeypatch.setattr(awake, "cpu_count", lambda: 2)
     monkeypatch.setattr(awake, "on_virtual_machine", lambda: True)
@@ -104,6 +105,7 @@ def test_spinners_end_when_their_parent_is_killed():
     assert wait_until(lambda: not any(alive(pid) for pid in pids)), "a spinner outlived its parent"
 
 
+@pytest.mark.quick
 def test_bad_mode_is_refused_before_anything_runs(tmp_path):
     out = tmp_path / "never.h5"
     env = dict(os.environ, TAICHI_SPH_KEEP_AWAKE="always")

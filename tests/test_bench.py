@@ -48,12 +48,14 @@ def test_bench_json_has_every_field_and_phases_add_up():
     assert result["phase_total_s"] == pytest.approx(result["phased_step_s"], rel=0.10)
 
 
+@pytest.mark.quick
 def test_bench_refuses_an_unknown_case():
     proc = subprocess.run([sys.executable, "-m", "taichi_sph", "bench", "--case", "nonesuch"],
                           capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert proc.returncode == 2 and "nonesuch" in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.quick
 def test_bench_phases_are_the_steps_passes_in_order():
     from taichi_sph.sph.solver import STEP_PASSES
     from taichi_sph.studies.bench import PHASES
@@ -80,6 +82,7 @@ def test_bench_yardstick_json_gives_both_figures_and_their_ratio():
     assert result["cpu_over_yardstick"] == pytest.approx(result["yardstick_cpu_s_per_step"] / result["cpu_s_per_step"])
 
 
+@pytest.mark.quick
 def test_bench_without_yardstick_leaves_its_fields_empty():
     from taichi_sph.studies.bench import BenchResult
 

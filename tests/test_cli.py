@@ -148,6 +148,7 @@ def test_existing_output_is_not_overwritten(plate_run):
     assert out.stat().st_mtime_ns == before
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("args,needle", [
     (["run", "scenes/plate2d.toml", "--set", "resolution.dx=-1"], "resolution.dx"),
     (["run", "scenes/plate2d.toml", "--arch", "quantum"], "quantum"),
@@ -168,6 +169,7 @@ ARCH_ERROR = "taichi-sph: error: --arch quantum: unknown backend; expected one o
 FP_ERROR = "taichi-sph: error: --fp 16: expected 32 or 64"
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("command", [["run", "hydrostatic2d"], ["bench"], ["view", "hydrostatic2d"],
                                      ["render", "{out}.h5", "--out", "{out}.mp4"], ["sweep", "{out}"],
                                      ["study", "{out}"], ["hard-cases", "--out", "{out}"]])

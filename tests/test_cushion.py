@@ -12,6 +12,7 @@ from taichi_sph.analysis import bubbly_shock, cushion, gas_piston
 P0 = 101325.0
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("impact_number", [1.0, 3.0])
 def test_closed_rigid_cushion_is_the_gas_piston(impact_number):
     """No escape, no acoustic branch, M = rho K: Eq. 17.1-17.4 are Eq. 15.1, so the peak is
@@ -70,12 +71,14 @@ def test_more_air_in_the_water_lowers_the_peak():
     assert peaks[0] > peaks[1] > peaks[2] > 0
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("key,value", [("aeration", 0.3), ("velocity", 0.0), ("gap", -0.01), ("gamma", 1.0)])
 def test_bad_constants_are_refused_by_name(key, value):
     with pytest.raises(ValueError, match=key):
         cushion.Cushion(**{**dict(width=0.25, velocity=4.0, gap=0.02), key: value})
 
 
+@pytest.mark.quick
 def test_cli_one_case_json(capsys):
     assert cli.main(["cushion", "plate2d_air", "--set", "plate.velocity=5", "--json"]) == 0
     (case,) = json.loads(capsys.readouterr().out)["cases"]

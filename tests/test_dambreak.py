@@ -30,6 +30,7 @@ MARTIN_MOYCE = COARSE + ["tank.water_length=0.3", "tank.water_depth=0.6", "fluid
 # --------------------------------------------------------------------------- the water's extent
 
 
+@pytest.mark.quick
 def test_the_water_fills_the_tank_unless_told_otherwise():
     s = scene.load(SCENES / "hydrostatic2d.toml")
     same = scene.load(SCENES / "hydrostatic2d.toml", ["tank.water_length=1.0"])
@@ -50,6 +51,7 @@ def test_a_3d_water_width_leaves_dry_floor_along_y():
     assert x[:, 0].max() < 0.5 and x[:, 1].max() < 0.3 and x[:, 1].min() > 0.0
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("file,overrides,needles", [
     ("hydrostatic2d.toml", ["tank.water_length=1.2"], ["tank.water_length = 1.2", "tank.length = 1.0"]),
     ("hydrostatic2d.toml", ["tank.water_length=0.05"], ["tank.water_length = 0.05", "too thin", ">= 0.12"]),
@@ -102,6 +104,7 @@ def test_the_front_is_the_farthest_active_particle_of_the_wet_floor():
     assert math.isnan(dambreak.front_position(position, np.zeros(7), floor_band=0.02, max_gap=0.15))
 
 
+@pytest.mark.quick
 def test_front_comparison_on_both_clocks():
     """A front that follows Martin & Moyce's points exactly, first on their clock and then
     released 0.3 T earlier: the raw comparison sees the shift, the aligned one removes it."""

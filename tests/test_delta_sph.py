@@ -32,6 +32,7 @@ def density_rates(overrides, bump_particle, bump):
     return s, state, sim.particles.density_rate.to_numpy()
 
 
+@pytest.mark.quick
 def test_density_diffusion_matches_a_brute_force_sum(cpu):
     s0 = scene.load(SCENES / "hydrostatic2d.toml", TANK)
     pos = s0.fluid_lattice()

@@ -35,7 +35,8 @@ ABOUT_EXPERIMENT = 0.30
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("preset,velocity", sorted(MEASURED))
+@pytest.mark.parametrize("preset,velocity", [pytest.param(*case, marks=pytest.mark.quick) if case == ("seed", 4.0)
+                                             else case for case in sorted(MEASURED)])
 def test_p2_peak_against_the_froth_experiment(cpu, preset, velocity):
     s = scene.load(SCENES / "plate2d.toml", ["resolution.dx=0.02", "time.end=0.002", f"numerics.preset={preset}",
                                              f"plate.velocity={velocity}"])

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import taichi as ti
+from conftest import QUICK_ON_CPU
 
 from taichi_sph.sph.neighbours import NeighbourGrid, exclusive_scan
 
@@ -81,6 +82,7 @@ def cloud(dim, rng, support, lower, upper, n_random=700):
 
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("reach", [1, 2])
+@pytest.mark.parametrize("arch", QUICK_ON_CPU, indirect=True)
 def test_neighbour_sets_equal_brute_force(arch, dim, reach):
     rng = np.random.default_rng(7 + dim + reach)
     support = 0.1
@@ -99,6 +101,7 @@ def test_neighbour_sets_equal_brute_force(arch, dim, reach):
     assert sum(len(s) for s in want.values()) > 5 * len(pos)  # the test exercises real neighbourhoods
 
 
+@pytest.mark.quick
 def test_cells_hold_particles_in_key_order(cpu):
     """Within a cell, particles come in key order whatever the thread schedule (reproducibility)."""
     rng = np.random.default_rng(3)
@@ -126,6 +129,7 @@ def test_cells_hold_particles_in_key_order(cpu):
 
 
 @pytest.mark.parametrize("n", [1, 63, 64, 1000, 4097])
+@pytest.mark.parametrize("arch", QUICK_ON_CPU, indirect=True)
 def test_exclusive_scan(arch, n):
     block = 64
     counts = ti.field(ti.i32, n)

@@ -76,6 +76,7 @@ def test_still_tank_for_two_seconds(cpu):
     assert abs(m["worst_pressure_error"]) < 0.10
 
 
+@pytest.mark.quick
 def test_unknown_hard_case_is_refused():
     proc = subprocess.run([sys.executable, "-m", "taichi_sph", "hard-cases", "--only", "bogus"], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)

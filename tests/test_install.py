@@ -247,6 +247,7 @@ def _pieces(*parts: str) -> bytes:
 FORBIDDEN = (_pieces("..", "/", "shared"), _pieces("DES", "IGN", ".md"))
 
 
+@pytest.mark.quick
 def test_no_file_names_the_seed_folder_or_its_design_notes():
     """The project's own files stand alone: its physics specification is docs/physics.md."""
     roots = [ROOT / "taichi_sph", ROOT / "tests", ROOT / "docs", ROOT / "scenes", ROOT / "README.md",

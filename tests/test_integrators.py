@@ -9,6 +9,7 @@ import taichi as ti
 from taichi_sph.sph import integrators
 
 
+@pytest.mark.quick
 def test_ti_funcs_match_their_numpy_twins(cpu):
     rng = np.random.default_rng(3)
     n = 64
@@ -46,6 +47,7 @@ def test_ti_funcs_match_their_numpy_twins(cpu):
     np.testing.assert_allclose(out["rhov"], rhov, rtol=1e-6)
 
 
+@pytest.mark.quick
 def test_both_schemes_are_exact_for_constant_acceleration():
     # free fall from rest: x = g t^2 / 2, u = g t; Euler's position update is exact for constant
     # a, and the Verlet leap u^{n+1} = u^{n-1} + 2 a dt is exact too
@@ -61,6 +63,7 @@ def test_both_schemes_are_exact_for_constant_acceleration():
     assert abs(x - 0.5 * g * t ** 2) < 1e-12 and abs(u - g * t) < 1e-12
 
 
+@pytest.mark.quick
 def test_symplectic_ti_funcs_match_their_numpy_twins(cpu):
     """The symplectic scheme's predictor and corrector (Eq. 9.4) against their numpy twins."""
     rng = np.random.default_rng(4)
@@ -105,6 +108,7 @@ def test_symplectic_ti_funcs_match_their_numpy_twins(cpu):
     assert np.all(np.sign(rhoc - rho) == np.sign(drho_half))
 
 
+@pytest.mark.quick
 def test_symplectic_scheme_is_exact_for_constant_acceleration():
     """Free fall from rest through the twins: x = g t^2 / 2, u = g t to rounding; a density
     rate proportional to rho (drho/dt = k rho) grows rho as exp(k t) to second order."""

@@ -5,10 +5,12 @@ import math
 import numpy as np
 import pytest
 import taichi as ti
+from conftest import QUICK_ON_CPU
 
 from taichi_sph.sph import kernel
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("h", [0.013, 1.0])
 def test_kernel_integrates_to_one(dim, h):
@@ -33,6 +35,7 @@ def test_kernel_vanishes_outside_support_and_is_continuous(dim):
     assert w[1] == 0.0 and w[2] == 0.0
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("dim", [2, 3])
 def test_gradient_is_odd_and_matches_finite_differences(dim):
     rng = np.random.default_rng(1)
@@ -49,6 +52,7 @@ def test_gradient_is_odd_and_matches_finite_differences(dim):
         np.testing.assert_allclose(g[:, a], (w_plus - w_minus) / (2 * eps), rtol=1e-5, atol=1e-8)
 
 
+@pytest.mark.parametrize("arch", QUICK_ON_CPU, indirect=True)
 def test_taichi_functions_match_numpy(arch):
     n = 64
     q = np.linspace(0.0, 2.2, n)

@@ -90,6 +90,7 @@ def test_a_sweep_over_the_aeration_compiles_its_kernels_once_and_each_case_runs_
         assert series[name]["P2"][0] == pytest.approx(reference, rel=0.05), name
 
 
+@pytest.mark.quick
 def test_the_kernels_sound_speed_values_are_the_scenes(cpu):
     """What sph/sound_speed.py stores for the kernels, against the formulas written out here
     (float32 fields: to 1e-6), for an aerated scene with every c0-dependent option on."""

@@ -213,6 +213,7 @@ def test_goals_say_which_are_met_and_by_how_much(runs, tmp_path):
     assert len(rows) == 7 and sum(r["met"] == "True" for r in rows) == expected_met
 
 
+@pytest.mark.quick
 def test_goal_thresholds_sit_where_the_goals_put_them():
     """Hand-made acoustic checks either side of each threshold."""
     def case(aeration, ratio, overshoot):
@@ -268,6 +269,7 @@ def test_plots_are_non_empty_pngs(runs, tmp_path):
 # --------------------------------------------------------------------------- sweep
 
 
+@pytest.mark.quick
 def test_matrix_takes_the_seed_sound_speeds_from_the_table():
     with open(REFERENCE / "plate_peak_pressures.csv") as f:
         table = {float(r["aeration_pct"]) / 100: float(r["sound_speed_ms"])
@@ -327,6 +329,7 @@ def test_sweep_refuses_overrides_of_its_own_keys_and_bad_lists(tmp_path):
         sweep.cmd_sweep(args)
 
 
+@pytest.mark.quick
 def test_each_case_gets_a_share_of_the_cores(monkeypatch):
     # The local cluster shares the cores among its workers and a case gets its worker's threads
     # (cluster.py; this was sweep._case_env before the cases ran on Dask).

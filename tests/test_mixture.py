@@ -18,6 +18,7 @@ def args(alpha, k=1.0):
     return alpha, 1000.0, 1480.0, 1.2, P0, k
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("alpha", [0.0078, 0.0102, 0.016])
 def test_sound_speed_at_the_atmosphere_is_woods_and_brennens(alpha):
     """The slope of Eq. 16.1 at p0 is Wood's sound speed; with an incompressible liquid it is
@@ -41,6 +42,7 @@ def test_bubbles_close_with_the_pressure():
     assert mixture.density_np(0.0, *args(alpha0)) == pytest.approx(mixture.reference_density(alpha0, 1000.0, 1.2))
 
 
+@pytest.mark.quick
 def test_without_bubbles_the_mixture_is_taits_water():
     p = np.array([-5e4, 0.0, 1e6])
     assert mixture.density_np(p, *args(0.0)) == pytest.approx(eos.density_np(p, 1000.0, 1480.0, 7.0), rel=1e-12)
@@ -52,6 +54,7 @@ def test_the_table_inverts_the_closed_form():
     assert mixture.pressure_np(rho, *args(0.0102)) == pytest.approx(p, rel=1e-5, abs=0.1)
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("fp", [32, 64])
 def test_kernel_inverse_matches_the_numpy_twin(fp):
     from taichi_sph.platform import backend
@@ -120,6 +123,7 @@ def test_kernel_sound_speed_matches_the_numpy_twin(fp):
     assert out.to_numpy() == pytest.approx(expected, rel=1e-6 if fp == 64 else 2e-2)
 
 
+@pytest.mark.quick
 def test_bubbly_scene_keys_are_checked():
     s = scene.load(SCENES / "plate2d_air.toml", ["fluid.aeration=0.0078"])
     assert eos.is_bubbly(s)

@@ -62,6 +62,7 @@ def test_skin_sets_how_long_lists_last(cpu):
     assert lasting[0.3] <= 12  # at 7 m/s, C = 0.1: the lists last 5 steps or more
 
 
+@pytest.mark.quick
 def test_a_full_list_stops_the_run_with_the_reason(cpu):
     s = scene_mod.load(SCENES / "plate2d.toml", COARSE)
     sim = Simulation(s)

@@ -1,10 +1,12 @@
 """The example notebook (docs/examples/plate_impact.ipynb) executes, and is kept without outputs."""
 
+import pytest
 from conftest import ROOT
 
 NOTEBOOK = ROOT / "docs" / "examples" / "plate_impact.ipynb"
 
 
+@pytest.mark.quick
 def test_the_notebook_is_stored_without_outputs():
     import nbformat
 

@@ -72,6 +72,7 @@ CASES = {"piston": ("piston2d", ["resolution.dx=0.04", "tank.height=1.2", "time.
          "plate": ("plate2d", ["resolution.dx=0.04", "time.end=0.002"])}
 
 
+@pytest.mark.quick
 def test_the_covering_array_covers_every_pair():
     names = list(OPTIONS)
     for a, b in itertools.combinations(names, 2):

@@ -30,6 +30,7 @@ def value(s, section, key):
     return getattr(getattr(s, section), key)
 
 
+@pytest.mark.quick
 def test_the_default_preset_is_the_seeds_scheme_as_the_scene_gives_it():
     s = scene.load("plate2d")
     assert s.numerics.preset == "seed"
@@ -38,6 +39,7 @@ def test_the_default_preset_is_the_seeds_scheme_as_the_scene_gives_it():
     assert s.time.cfl == 0.1  # the scene's own time step, which the seed preset leaves alone
 
 
+@pytest.mark.quick
 def test_a_preset_from_set_replaces_the_files_numerics_and_set_keys_win():
     s = scene.load("plate2d", [ACCURATE])
     for (section, key), accurate_value in PRESETS["accurate"].items():
@@ -47,6 +49,7 @@ def test_a_preset_from_set_replaces_the_files_numerics_and_set_keys_win():
     assert s.time.cfl == 0.15 and s.fluid.delta_sph == 0.0 and s.time.scheme == "symplectic1"
 
 
+@pytest.mark.quick
 def test_keys_in_a_file_win_over_the_preset_the_file_names(tmp_path):
     text = (ROOT / "scenes" / "piston2d.toml").read_text()
     path = tmp_path / "tuned.toml"
@@ -57,6 +60,7 @@ def test_keys_in_a_file_win_over_the_preset_the_file_names(tmp_path):
     assert scene.load(path, [ACCURATE]).time.cfl == PRESETS["accurate"][("time", "cfl")]
 
 
+@pytest.mark.quick
 def test_a_bad_preset_is_refused_naming_the_key():
     with pytest.raises(SceneError, match=r"numerics\.preset = 'fast': expected one of seed, accurate"):
         scene.load("plate2d", ["numerics.preset=fast"])

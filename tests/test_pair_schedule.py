@@ -61,6 +61,7 @@ def test_striped_sweeps_equal_full_sweeps(cpu, models):
     assert np.abs(filtered[1] - filtered[0]).max() <= 1e-3 * change
 
 
+@pytest.mark.quick
 def test_every_listed_pair_has_one_owner_first_in_its_row(cpu):
     s = scene_mod.load(SCENES / "plate2d.toml", IMPACT)
     sim = Simulation(s)

@@ -52,7 +52,8 @@ def check_hydrostatic(scene_file):
     assert np.sqrt(speed2.max()) < 0.05 * np.sqrt(g * depth)
 
 
-@pytest.mark.parametrize("velocity,c0,end", [(2.0, 100.0, 0.008), (4.0, 200.0, 0.004)])
+@pytest.mark.parametrize("velocity,c0,end", [(2.0, 100.0, 0.008),
+                                              pytest.param(4.0, 200.0, 0.004, marks=pytest.mark.quick)])
 def test_piston_pressure_and_front_speed(cpu, velocity, c0, end):
     check_piston("piston2d.toml", [f"plate.velocity={velocity}", f"fluid.c0={c0}", f"time.end={end}"])
 

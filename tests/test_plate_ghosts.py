@@ -35,7 +35,7 @@ def with_random_velocities(overrides, speed, seed):
     return s, sim
 
 
-@pytest.mark.parametrize("rule", ["mirror", "plate"])
+@pytest.mark.parametrize("rule", [pytest.param("mirror", marks=pytest.mark.quick), "plate"])
 def test_plate_ghosts_take_the_chosen_normal_velocity(cpu, rule):
     """Every live ghost of the plate's bottom face: tangential velocity its source's, normal
     velocity 2 V - u_n (mirror) or V (plate), V the plate's (downward) velocity."""

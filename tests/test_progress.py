@@ -53,6 +53,7 @@ def test_quiet_run_writes_no_progress(tmp_path):
     assert not [line for line in stderr.splitlines() if LINE.match(line)], stderr
 
 
+@pytest.mark.quick
 def test_log_lines_every_five_percent_and_one_for_a_long_jump():
     log = io.StringIO()
     bar = Progress(1.0, True, stream=log, name="case")
@@ -70,6 +71,7 @@ def test_log_lines_every_five_percent_and_one_for_a_long_jump():
     assert jumpy.getvalue().startswith(" 33 %")
 
 
+@pytest.mark.quick
 def test_terminal_bar_is_redrawn_in_place_and_ended():
     term = Terminal()
     bar = Progress(1.0, True, stream=term)
@@ -80,6 +82,7 @@ def test_terminal_bar_is_redrawn_in_place_and_ended():
     assert text.count("\n") == 1
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("terminal", [True, False])
 def test_disabled_progress_writes_nothing(terminal):
     stream = Terminal() if terminal else io.StringIO()

@@ -42,6 +42,7 @@ def first_difference(key: str, got: np.ndarray, want: np.ndarray) -> str:
     return f"{key}: {differ.size} of {len(want)} rows differ, first at row {i}: {got[i]!r} != {want[i]!r}"
 
 
+@pytest.mark.quick
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(regenerate.CASES))
 def test_probe_series_deterministic_and_close_to_stored(name, tmp_path):

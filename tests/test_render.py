@@ -80,6 +80,7 @@ def needs_backend(arch):
 # ------------------------------------------------------------------------------ user input
 
 
+@pytest.mark.quick
 def test_option_parsers_name_the_option_and_value():
     from taichi_sph.cli import UsageError
     from taichi_sph.render import options as o
@@ -97,6 +98,7 @@ def test_option_parsers_name_the_option_and_value():
         assert message.startswith(f"{option} {text}") and "\n" not in message
 
 
+@pytest.mark.quick
 def test_default_ranges_and_regions():
     from taichi_sph.render.options import default_pressure_range, default_region, impact_pressure
 

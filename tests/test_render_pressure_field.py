@@ -42,6 +42,7 @@ FRONT_TOLERANCE = 0.08  # m
 # ------------------------------------------------------------------------------ the range rules
 
 
+@pytest.mark.quick
 def test_nice_ceil_rounds_up_to_round_numbers():
     from taichi_sph.render.ranges import nice_ceil
 
@@ -53,6 +54,7 @@ def test_nice_ceil_rounds_up_to_round_numbers():
         assert value <= nice_ceil(value) <= 4 / 3 * value * (1 + 1e-12)
 
 
+@pytest.mark.quick
 def test_frame_range_follows_the_field_not_its_outliers():
     from taichi_sph.render.ranges import MIN_SPAN, field_range
 
@@ -69,6 +71,7 @@ def test_frame_range_follows_the_field_not_its_outliers():
     assert field_range(np.zeros(10)) == (0.0, MIN_SPAN)
 
 
+@pytest.mark.quick
 def test_movie_range_follows_the_field_without_flicker():
     """A movie's range takes a stronger field at once and lets go of a weaker one by half
     every HALF_LIFE_FRAMES frames, never faster; it settles on the weaker field's own range."""
@@ -89,6 +92,7 @@ def test_movie_range_follows_the_field_without_flicker():
 # ------------------------------------------------------------------------------ the command line
 
 
+@pytest.mark.quick
 def test_negative_ranges_are_read_as_typed():
     """`--range -0.5,0.5` (no '='): argparse would take '-0.5,0.5' for an option."""
     from taichi_sph.cli import _parser

@@ -34,6 +34,7 @@ def plate_raw() -> dict:
 # --------------------------------------------------------------------------- shipped scenes
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("path", [PLATE2D, HYDRO2D, PISTON2D], ids=lambda p: p.stem)
 def test_shipped_scenes_load(path):
     s = scene.load(path)
@@ -45,6 +46,7 @@ def test_shipped_scenes_load(path):
     assert s.acoustic_dt > 0
 
 
+@pytest.mark.quick
 def test_plate2d_derived():
     s = scene.load(PLATE2D)
     assert s.lattice_counts == (600, 100)
@@ -133,6 +135,7 @@ def brennen_by_hand(alpha, p, k=1.0, rho_l=1000.0, rho_g=1.2):
     return 1.0 / math.sqrt(inv_c2)
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("alpha, rough", [(0.0078, 114.0), (0.0102, 100.0), (0.016, 80.0)])
 def test_brennen_atmospheric(alpha, rough):
     c = scene.brennen_sound_speed(alpha, 101325.0, 1.0, 1000.0, 1.2)
@@ -170,6 +173,7 @@ def test_brennen_at_zero_aeration_is_water():
 # --------------------------------------------------------------------------- overrides
 
 
+@pytest.mark.quick
 def test_overrides_take_effect():
     s = scene.load(PLATE2D, ["plate.velocity=5", "fluid.aeration=0.0078", "fluid.c0=1480", "resolution.dx=0.02"])
     assert s.plate.velocity == 5.0 and isinstance(s.plate.velocity, float)  # int accepted for a float
@@ -280,6 +284,7 @@ BAD_OVERRIDES = [
 ]
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("overrides, expected", [c[1:] for c in BAD_OVERRIDES], ids=[c[0] for c in BAD_OVERRIDES])
 def test_bad_override_is_refused(overrides, expected):
     with pytest.raises(SceneError) as err:
@@ -497,6 +502,7 @@ def test_unreadable_scene_path(tmp_path):
     assert "cannot be read" in str(err.value)
 
 
+@pytest.mark.quick
 def test_invalid_toml(tmp_path):
     path = tmp_path / "broken.toml"
     path.write_text("[scene]\nname = \n")

@@ -428,6 +428,7 @@ FOUND_OVERRIDES = [
 ]
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("overrides, expected", [c[1:] for c in FOUND_OVERRIDES], ids=[c[0] for c in FOUND_OVERRIDES])
 def test_found_override_is_refused_naming_the_key(overrides, expected):
     with pytest.raises(SceneError) as err:
@@ -437,6 +438,7 @@ def test_found_override_is_refused_naming_the_key(overrides, expected):
         assert part in str(err.value), f"{part!r} not in {str(err.value)!r}"
 
 
+@pytest.mark.quick
 def test_found_dicts_are_refused_naming_the_key(tmp_path):
     raw = raw_of("plate2d")
     raw["time"] = 0.04  # a section that is not a table, then overridden: was a TypeError

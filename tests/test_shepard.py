@@ -71,7 +71,7 @@ def eq_6_1(s, x, rho, fluid, self_term=True):
     return w.sum(axis=1) / (w / rho[None, :]).sum(axis=1), terms
 
 
-@pytest.mark.parametrize("schedule", ["full", "striped"])
+@pytest.mark.parametrize("schedule", ["full", pytest.param("striped", marks=pytest.mark.quick)])
 def test_shepard_filter_matches_eq_6_1_with_its_self_term(cpu, schedule):
     s, x, rho, fluid, filtered, bumped = filter_once(schedule)
     expected, terms = eq_6_1(s, x, rho, fluid)

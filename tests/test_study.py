@@ -12,6 +12,7 @@ from taichi_sph.errors import UsageError
 from taichi_sph.studies import study
 
 
+@pytest.mark.quick
 def test_spread_is_relative_to_the_finest_dx():
     got = study.spread({0.04: 12.0, 0.02: 11.0, 0.01: 10.0})
     assert got == pytest.approx({0.04: 0.2, 0.02: 0.1, 0.01: 0.0})
@@ -23,6 +24,7 @@ def test_spread_is_relative_to_the_finest_dx():
 # --------------------------------------------------------------------------- Richardson
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("order", [1.0, 1.7, 2.0, 4.0])
 @pytest.mark.parametrize("coarsest", [0.2, -0.1])
 @pytest.mark.parametrize("dxs", [(0.04, 0.02, 0.01), (0.09, 0.06, 0.04), (0.08, 0.04, 0.02, 0.01)])
@@ -36,6 +38,7 @@ def test_richardson_gives_back_the_limit_and_order_of_an_analytic_sequence(order
     assert fit.ratio == pytest.approx(dxs[-2] / dxs[-1])
 
 
+@pytest.mark.quick
 def test_richardson_uses_the_three_finest():
     # the coarsest point is off the power law; the three finest are on it
     values = {0.08: 99.0, 0.04: 10 + 0.04 ** 2, 0.02: 10 + 0.02 ** 2, 0.01: 10 + 0.01 ** 2}
@@ -203,6 +206,7 @@ def _args(**kw):
     return argparse.Namespace(**base)
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("option,value", [("dx", "0.04,-0.02"), ("dx", "0"), ("dx", "0.04,abc"), ("dx", ""),
                                           ("h_over_dx", "1.3,x"), ("c0", "-5"), ("cases", "piston,wave"),
                                           ("presets", "seed,fast"), ("presets", "")])
@@ -253,6 +257,7 @@ def test_specs_run_coarse_to_fine_with_the_presets_alternating():
 # --------------------------------------------------------------------------- outputs
 
 
+@pytest.mark.quick
 def test_a_stubbed_study_writes_both_presets_to_csv_markdown_and_plot(tmp_path, monkeypatch):
     runs = _plate_runs()
     monkeypatch.setattr(study, "run_study", lambda specs, *a, **kw: runs)

@@ -36,6 +36,7 @@ COARSE_PLATE = [*LAGGED, "resolution.dx=0.04", "time.end=0.002"]
 TWO_SWEEP = ["time.scheme=symplectic", "time.cfl=0.3"]  # after the preset's keys
 
 
+@pytest.mark.quick
 def test_the_predictor_with_carried_rates_matches_its_numpy_twin(cpu):
     rng = np.random.default_rng(5)
     n = 64
@@ -77,6 +78,7 @@ def lagged_run(accel, x, u, dt, steps, rate=None):
     return x, u
 
 
+@pytest.mark.quick
 def test_lagged_scheme_keeps_an_oscillators_energy_and_free_fall_exact():
     """x'' = -w^2 x: the force depends on x alone, so Eq. 9.5 is position Verlet whatever the
     carried rate, and the energy stays within about (w dt)^2 / 4 of its start over 1000 periods
@@ -96,6 +98,7 @@ def test_lagged_scheme_keeps_an_oscillators_energy_and_free_fall_exact():
     assert abs(x - 0.5 * g * t ** 2) < 1e-12 and abs(u - g * t) < 1e-12
 
 
+@pytest.mark.quick
 def test_lagged_scheme_is_second_order_on_a_damped_oscillator():
     """x'' = -w^2 x - gamma x' with the damping at the predicted half-step velocity (as the
     Riemann terms are): after 10 periods the energy against the exact solution's is off by
@@ -115,6 +118,7 @@ def test_lagged_scheme_is_second_order_on_a_damped_oscillator():
     assert 3.5 < errors[0] / errors[1] < 4.5 and 3.5 < errors[1] / errors[2] < 4.5
 
 
+@pytest.mark.quick
 def test_one_sweep_over_the_pairs_per_step():
     sweeps = [p for p in LAGGED_PASSES if p.startswith(("rates", "shepard"))]
     assert sweeps == ["rates2"]

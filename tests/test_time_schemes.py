@@ -19,6 +19,7 @@ UNFILTERED_TANK = ["resolution.dx=0.04", "time.shepard_every=0", "time.end=0.5"]
 VERLET_PLATE = ["resolution.dx=0.04", "time.scheme=verlet", "time.cfl=0.3", "time.end=0.002"]
 
 
+@pytest.mark.quick
 def test_euler_without_the_filter_blows_up_in_a_still_tank(cpu):
     s = scene.load(SCENES / "hydrostatic2d.toml", UNFILTERED_TANK)
     sim = Simulation(s)

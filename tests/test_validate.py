@@ -78,6 +78,7 @@ def test_a_measure_that_cannot_say_is_missed_with_its_reason(registry, capsys):
     assert main("validate", "--level", "quick", "--only", "recorded*") == 0  # a recorded row judges nothing
 
 
+@pytest.mark.quick
 def test_the_registry_refuses_a_duplicate_or_an_unknown_level(registry):
     check = Check("twice", "quick", (), lambda: 1.0, AtMost(2.0), "here")
     validate.register(check)
@@ -88,6 +89,7 @@ def test_the_registry_refuses_a_duplicate_or_an_unknown_level(registry):
         validate.register(dataclasses.replace(check, level="medium"))
 
 
+@pytest.mark.quick
 def test_goals():
     assert Within(1.0, 0.05).met(1.05) and Within(1.0, 0.05).met(0.95) and not Within(1.0, 0.05).met(1.0501)
     assert Within(-2.0, 0.1).met(-2.2) and not Within(-2.0, 0.1).met(-1.7)
@@ -105,6 +107,7 @@ def test_the_full_level_holds_the_docs_checks():
     assert (s1.goal.low, s1.goal.high) == (75.0, 131.0)  # Lobovsky's band, read from the reference table
 
 
+@pytest.mark.quick
 @pytest.mark.parametrize("argv,message", [
     (("--level", "medium"), "--level medium: expected one of quick, full"),
     (("--only", "no-such-check"), "--only no-such-check: no quick check matches"),

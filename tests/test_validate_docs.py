@@ -27,6 +27,7 @@ def shipped_record() -> validate_docs.Record:
     return validate_docs.Record(json.loads(RECORD.read_text()), str(RECORD))
 
 
+@pytest.mark.quick
 def test_the_shipped_blocks_are_what_the_shipped_record_renders():
     record = shipped_record()
     assert record.stamp["level"] == "full" and record.stamp["finished"]
@@ -86,6 +87,7 @@ def test_the_ranges_and_counts_come_from_their_rows():
     assert "overshoot 1.00 pure and 1.08-1.12 aerated." in text
 
 
+@pytest.mark.quick
 def test_a_missing_row_is_named():
     document = made_up_record()
     name = validate_checks.matrix_row("air", 5.0, 0.0102, None, "P2 peak (bar)")

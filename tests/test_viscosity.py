@@ -76,7 +76,7 @@ def amplitude(sim):
     return float((state["velocity"].astype(float) * shape).sum() / (shape * shape).sum())
 
 
-@pytest.mark.parametrize("schedule", ["striped", "full"])
+@pytest.mark.parametrize("schedule", [pytest.param("striped", marks=pytest.mark.quick), "full"])
 def test_viscous_mode_decays_at_the_analytic_rate(cpu, schedule):
     s = shear_tank()
     rate = s.fluid.viscosity / s.fluid.rho0 * math.pi ** 2 * (1 / DEPTH ** 2 + 1 / LENGTH ** 2)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 
+@pytest.mark.quick
 def test_yardstick_rates_match_a_direct_sum_over_all_pairs(cpu):
     from taichi_sph.studies.yardstick import Yardstick
 
