@@ -16,7 +16,7 @@ TOLERANCE = 1e-4 is ten times the largest of those, and fifty times below the go
 catches, measured by breaking the code on purpose: the images tagged as tank ghosts (walls to
 Fourtakas' diffusion and the Riemann rules; accurate preset, 2D) move P2's peak by 6.6e-3 and
 the series by 7.1e-3 of the peak; leaving out the twins' plate ghosts (the composite images)
-moves P2's peak by 7.8e-2 and its impulse by 0.21.
+moves P2's peak by 7.8e-2 and its impulse by 0.21 (seed scheme).
 """
 
 import functools
