@@ -69,29 +69,33 @@ def test_coarse_3d_hydrostatic_tank(cpu):
     check_hydrostatic("hydrostatic3d.toml")
 
 
-@pytest.mark.quick
-def test_bad_3d_input_is_refused_naming_the_key(tmp_path):
-    """A probe off the plate, a plate larger than the tank, an unknown camera (asked of a 2D run
-    file, which has none) and the plate view of a scene without a plate: exit 2, the key named."""
+def taichi_sph(*args):
     import subprocess
     import sys
 
     from conftest import ROOT
+    return subprocess.run([sys.executable, "-m", "taichi_sph", *args], capture_output=True, text=True, cwd=ROOT,
+                          timeout=300)
 
-    def taichi_sph(*args):
-        return subprocess.run([sys.executable, "-m", "taichi_sph", *args], capture_output=True, text=True,
-                              cwd=ROOT, timeout=300)
 
+@pytest.mark.quick
+def test_bad_3d_scenes_are_refused_naming_the_key(tmp_path):
+    """A probe off the plate and a plate larger than the tank: exit 2, the key named, before any run."""
     off_plate = tmp_path / "off_plate.toml"
     off_plate.write_text((SCENES / "plate3d.toml").read_text().replace("position = [0.1, 0.0]",
                                                                         "position = [0.2, 0.0]"))
-    done = taichi_sph("run", str(off_plate))
+    done = taichi_sph("run", str(off_plate), "--out", str(tmp_path / "x.h5"))
     assert done.returncode == 2 and "probes.P3.position = [0.2, 0.0]" in done.stderr, done.stderr
     assert "outside the plate" in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "x.h5").exists()
 
-    done = taichi_sph("run", "plate3d", "--set", "plate.depth=1.7")
+    done = taichi_sph("run", "plate3d", "--set", "plate.depth=1.7", "--out", str(tmp_path / "x.h5"))
     assert done.returncode == 2 and "plate.depth = 1.7" in done.stderr and "tank.width" in done.stderr, done.stderr
 
+
+def test_bad_camera_is_refused_naming_the_option(tmp_path):
+    """An unknown camera, asked of a 2D run file (which has none), and the plate view of a scene
+    without a plate: exit 2, the option named, nothing written."""
     file2d = tmp_path / "plate2d.h5"
     taichi_sph("run", "plate2d", "--set", "resolution.dx=0.04", "--set", "time.end=0.0002", "--out", str(file2d),
                "--quiet")

@@ -73,6 +73,7 @@ def test_splash_front_is_measured_from_the_nearest_edge_in_2d_and_over_corners_i
     assert s.front_m == pytest.approx(0.03)
 
 
+@pytest.mark.quick
 def test_isolated_finds_points_with_no_neighbour_in_the_next_cells():
     points = np.array([[0.0, 0.0], [0.005, 0.0], [1.0, 1.0]])
     assert splash.isolated(points, points, 0.01).tolist() == [False, False, True]
@@ -94,7 +95,6 @@ def run3d(tmp_path_factory):
     return out
 
 
-@pytest.mark.quick
 def test_plate3d_runs_through_the_splash(run3d):
     run = read_run(run3d)
     assert run.attrs["status"] == "complete"
@@ -115,7 +115,6 @@ def test_plate3d_runs_through_the_splash(run3d):
     assert early["front_m"] <= late["front_m"]
 
 
-@pytest.mark.quick
 def test_report_json_gives_the_splash_with_its_definition_and_the_probe_plot(run3d, tmp_path):
     png = tmp_path / "probes.png"
     done = subprocess.run([sys.executable, "-m", "taichi_sph", "report", str(run3d), "--json", "--times", "0,0.028",
