@@ -227,3 +227,28 @@ def test_the_command_line_refuses_a_bad_plane_with_exit_2(tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert "resolution.symmetry" in proc.stderr and "'y'" in proc.stderr
     assert not (tmp_path / "x.h5").exists()
+
+
+def test_render_draws_a_half_runs_file_whole(tmp, tmp_path):
+    """`taichi-sph render` of a half run's file draws the whole tank: the still of the last frame
+    is the mirror image of itself about the plate centre (as the whole run's would be)."""
+    import imageio.v3 as iio
+
+    from taichi_sph.render import FrameOptions
+    from taichi_sph.render.movie import render_file
+
+    half = run_file(tmp, "plate2d", (*COARSE_2D, HALF))
+    done = render_file(half.path, tmp_path / "half.mp4", size=(320, 200), stills=(0.002,),
+                       options=FrameOptions(mode="particles", region=(2.5, 3.5, 0.0, 1.3)))
+    image = iio.imread(done["stills"][0]).astype(int)
+    # the plot region 2.5-3.5 m is centred on the plate at x = 3 m: the water's rows below the
+    # surface, left against right, mirror each other up to the dots' rasterisation
+    lay_rows = slice(image.shape[0] // 2, image.shape[0] - 10)
+    from taichi_sph.render.layout import Layout
+    lay = Layout.fit((320, 200), (2.5, 3.5, 0.0, 1.3))
+    c = lay.image_index(3.0, 0.5)[1]
+    width = min(c - lay.plot.x0, lay.plot.x0 + lay.plot.width - c) - 2
+    left = image[lay_rows, c - width:c]
+    right = image[lay_rows, c + 1:c + 1 + width][:, ::-1]
+    assert np.abs(left - right).mean() < 8, np.abs(left - right).mean()
+    assert image[lay_rows, c - width:c + width].std() > 5  # water drawn, not a blank plot

@@ -249,7 +249,9 @@ def render_file(h5path: str | Path, out: str | Path, fps: float = 25.0, size: tu
     run_file = read_run(h5path)
     if not run_file.frame_keys:
         raise usage_error(f"render {h5path}: the file holds no particle frames")
-    scene = scene_from_run(run_file)
+    # a symmetric run's frames hold the whole tank (Simulation.frame mirrors the computed part),
+    # so they are drawn on the whole scene
+    scene = scene_from_run(run_file).whole()
     backend.init(arch, int(run_file.attrs.get("fp", 32)))
     options = replace(options or FrameOptions(), size=tuple(size))
     sink = open_frames(out, fps, options.resolved(scene).size)
