@@ -187,10 +187,11 @@ class FluidModel:
         return lo, hi
 
     @ti.func
-    def neighbour(self, k, m, xi, near, lo, hi):
-        """Entry m of slot k's neighbour list: (j, x_ij, r^2, interacts), where interacts means
-        within the support and visible across the plate (near = near_plate(xi))."""
-        j = self.lists.index[self.lists.at(k, m)]
+    def neighbour(self, first, m, xi, near, lo, hi):
+        """Entry m of the neighbour list whose entry 0 is at `first` (lists.entries): (j, x_ij,
+        r^2, interacts), where interacts means within the support and visible across the plate
+        (near = near_plate(xi))."""
+        j = self.lists.table[self.lists.entry(first, m)]
         x_ij = xi - self.p.position_s[j]
         r2 = x_ij.dot(x_ij)
         seen = r2 < self.support2
@@ -412,13 +413,9 @@ class FluidModel:
         near = False
         if ti.static(self.has_plate):
             near = self.bnd.near_plate(xi, lo, hi)
-        entries = 0
-        if ti.static(owned):
-            entries = self.lists.owned_count[k]
-        else:
-            entries = self.lists.count[k]
+        first, entries = self.lists.entries(k, owned)
         for m in range(entries):
-            j, x_ij, r2, seen = self.neighbour(k, m, xi, near, lo, hi)
+            j, x_ij, r2, seen = self.neighbour(first, m, xi, near, lo, hi)
             if seen:
                 visit(k, j, x_ij, r2, owned, acc)
 

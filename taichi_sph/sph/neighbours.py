@@ -30,6 +30,7 @@ blocks scanned in parallel, the block sums serially, then the block offsets adde
 
 import math
 
+import numpy as np
 import taichi as ti
 
 
@@ -173,93 +174,219 @@ class NeighbourLists:
     A pair's distance changes by at most the sum of the two particles' displacements, so the
     lists stay complete while twice the largest displacement since the build is below the
     skin (the solver also counts the plate's, which moves the ghosts it mirrors). Between
-    builds the pair loops read up to `width` slots per particle and keep only the pairs within
-    2h: the wasted candidates drop from about half of the grid's cells to the skin's thin
-    shell, and the grid, the sort and the ghost set are not redone each step.
+    builds the pair loops read each particle's list and keep only the pairs within 2h: the
+    wasted candidates drop from about half of the grid's cells to the skin's thin shell, and
+    the grid, the sort and the ghost set are not redone each step.
 
-    Layout: on a CPU each particle's row is contiguous (one thread walks it); on a GPU entry m
-    of all particles is contiguous (`column_major`), so a warp's threads, which hold
-    neighbouring particles, read neighbouring words.
+    Storage: rows only for the listed (fluid) slots, numbered in sorted order (row_of[k], a
+    scan of the tags at each build: ghost slots, half as many again as the fluid ones in 3D,
+    get none), packed without padding in one pool (`table`) as a sliced ELLPACK (SELL-C):
+    `slice` consecutive rows share a slice as wide as its longest row, entry m of the rows of
+    a slice contiguous. The build searches twice: once to count each row, then (slice widths
+    scanned into slice offsets) to fill it. On a CPU slice = 1: each row contiguous, no
+    padding (one thread walks it); on a GPU (`column_major`) slice = 32, a warp's threads,
+    which hold neighbouring particles, read neighbouring words. The pool holds `width`
+    entries a row on average; a build that needs more stops the run (overflow).
 
     Each row starts with the pairs its slot *owns*: a neighbour that is not listed itself (a
-    ghost) or comes later in the sorted order; `owned_count` says how many. Every pair of
+    ghost) or comes later in the sorted order; `row_owned` says how many. Every pair of
     listed slots is owned by exactly one of the two, which lets a pair loop visit it once
     (fluid.FluidModel's striped schedule). `reach` is the largest j - k of an owned pair
     between listed slots: how far in the sorted order such a visit can write.
     """
 
-    def __init__(self, grid: NeighbourGrid, radius: float, dx: float, capacity: int, column_major: bool = False,
-                 crowding: float = 2.0):
+    def __init__(self, grid: NeighbourGrid, radius: float, dx: float, capacity: int, rows: int,
+                 column_major: bool = False, crowding: float = 1.3):
         self.grid = grid
         self.dim = grid.dim
         self.radius2 = float(radius) ** 2
-        # `crowding` times the neighbours of the lattice within the radius: twice is room for
-        # the water's compression and for clumping in thin jets, an air phase asks for its
-        # compression (air.max_compression); a fuller list stops the run (overflow)
+        # the pool: `crowding` times the neighbours of the lattice within the radius, a row on
+        # average (a mean over the rows, not the longest: the longest rows, at the plate's
+        # edges in 3D, want 1.6 times); an air phase asks for its compression (air.max_compression)
         ball = math.pi * (radius / dx) ** 2 if self.dim == 2 else 4.0 / 3.0 * math.pi * (radius / dx) ** 3
         self.width = int(crowding * ball) + 8
-        self.capacity = capacity
+        self.capacity = capacity  # sorted slots (fluid and ghosts)
+        self.rows = max(int(rows), 1)  # at most this many listed slots (the fluid particles)
         self.column_major = column_major
-        self.count = ti.field(ti.i32, capacity)
-        self.owned_count = ti.field(ti.i32, capacity)
+        self.slice = 32 if column_major else 1
+        self.n_slices = (self.rows + self.slice - 1) // self.slice
+        self.scan_block = max(64, int(math.sqrt(capacity)))
+        self.row_of = ti.field(ti.i32, capacity + 1)  # defined for listed slots (and [n]: the rows)
+        self.row_block = ti.field(ti.i32, (capacity + self.scan_block - 1) // self.scan_block)
+        self.built_n = ti.field(ti.i32, ())  # the slots [0, n) of the last build
+        self.row_count = ti.field(ti.i32, self.rows)  # per row: its entries
+        self.row_owned = ti.field(ti.i32, self.rows)  # per row: its owned pairs (first)
+        self.slice_size = ti.field(ti.i32, self.n_slices)  # slice * its longest row
+        self.slice_start = ti.field(ti.i32, self.n_slices + 1)  # where each slice starts in the pool
+        self.slice_block = ti.field(ti.i32, (self.n_slices + self.scan_block - 1) // self.scan_block)
         self.reach = ti.field(ti.i32, ())
-        self.index = ti.field(ti.i32, capacity * self.width)  # entry m of slot k at at(k, m)
-        self.overflow = ti.field(ti.i32, ())  # the largest list wanted when it exceeds width, else 0
+        self.table = ti.field(ti.i32, self.rows * self.width)  # the pool: entry m of a row at entry(first, m)
+        self.overflow = ti.field(ti.i32, ())  # the entries wanted when they exceed the pool, else 0
+        self.longest = ti.field(ti.i32, ())  # the longest row of the last build
+        self.entries_built = ti.field(ti.i32, ())  # the pool's entries used by the last build
 
     def memory_bytes(self) -> int:
-        return 4 * self.capacity * (self.width + 2)
+        return 4 * (self.rows * (self.width + 2) + self.capacity + 1 + self.row_block.shape[0]
+                    + 2 * self.n_slices + 1 + self.slice_block.shape[0] + 6)
+
+    def by_slot(self) -> dict:
+        """The last build's lists by sorted slot, on the host (tests, diagnostics): `count`
+        and `owned_count` (capacity,), `index` (capacity * width, row-major: slot k's entries
+        at k * width + m); zeros for the slots without a list, as if every slot had a row of
+        `width` (a longer row is refused)."""
+        if int(self.longest[None]) > self.width:
+            raise ValueError(f"a row of {int(self.longest[None])} entries: more than width {self.width}")
+        n = int(self.built_n[None])
+        first = self.row_of.to_numpy()[: n + 1]
+        listed = np.flatnonzero(np.diff(first) == 1)
+        rows = first[listed]
+        table = self.table.to_numpy()
+        count = np.zeros(self.capacity, dtype=np.int32)
+        owned = np.zeros(self.capacity, dtype=np.int32)
+        index = np.zeros((self.capacity, self.width), dtype=np.int32)
+        count[listed] = self.row_count.to_numpy()[rows]
+        owned[listed] = self.row_owned.to_numpy()[rows]
+        starts = self.slice_start.to_numpy()
+        for k, r in zip(listed, rows):
+            place = starts[r // self.slice] + r % self.slice + self.slice * np.arange(count[k])
+            index[k, : count[k]] = table[place]
+        return dict(count=count, owned_count=owned, index=index.reshape(-1))
+
+    # the same, one array each, as the fields were named when every slot had a row
+    count = property(lambda self: _SlotView(self, "count"))
+    owned_count = property(lambda self: _SlotView(self, "owned_count"))
+    index = property(lambda self: _SlotView(self, "index"))
 
     @ti.func
-    def at(self, k, m):
-        """Where entry m of slot k's list is stored in `index`."""
-        place = k * self.width + m
-        if ti.static(self.column_major):
-            place = m * self.capacity + k
-        return place
+    def first(self, row):
+        """Where entry 0 of a row is stored in `table`."""
+        return self.slice_start[row // self.slice] + row % self.slice
+
+    @ti.func
+    def entry(self, first, m):
+        """Where entry m of the row whose entry 0 is at `first` is stored in `table`."""
+        return first + m * self.slice
+
+    @ti.func
+    def entries(self, k, owned: ti.template()):
+        """(first, entries) of listed slot k: where its row starts (entry(first, m)) and the
+        length of its list, or with `owned` of its owned pairs (see the class)."""
+        row = self.row_of[k]
+        entries = 0
+        if ti.static(owned):
+            entries = self.row_owned[row]
+        else:
+            entries = self.row_count[row]
+        return self.first(row), entries
+
+    @ti.func
+    def number_rows(self, tags: ti.template(), listed_tag: ti.template(), n):
+        """row_of[k] = the number of listed slots before k, for k in [0, n]: blocks counted in
+        parallel, the block sums serially, then the block offsets added (as exclusive_scan)."""
+        block = ti.static(self.scan_block)
+        n_blocks = (n + block - 1) // block
+        for b in range(n_blocks):
+            total = 0
+            for k in range(b * block, ti.min((b + 1) * block, n)):
+                self.row_of[k] = total
+                if tags[k] == listed_tag:
+                    total += 1
+            self.row_block[b] = total
+        ti.loop_config(serialize=True)  # on the launching thread: no wake-up of the pool
+        for _ in range(1):
+            running = 0
+            for b in range(n_blocks):
+                s = self.row_block[b]
+                self.row_block[b] = running
+                running += s
+            self.row_of[n] = running
+            self.built_n[None] = n
+        for k in range(n):
+            self.row_of[k] += self.row_block[k // block]
+
+    @ti.func
+    def search(self, positions: ti.template(), k, store: ti.template(), first):
+        """The slots within the radius of slot k (k left out), in the grid's row order: their
+        number; with `store`, also written to the row whose entry 0 is at `first`."""
+        count = 0
+        xi = positions[k]
+        base = self.grid.cell_coord(xi)
+        for group in range(self.grid.row_groups):
+            for r in ti.static(range(self.grid.rows_unrolled)):
+                span = self.grid.row_range(base, group * self.grid.rows_unrolled + r)
+                for j in range(span[0], span[1]):
+                    x_ij = xi - positions[j]
+                    if x_ij.dot(x_ij) < self.radius2 and j != k:
+                        if ti.static(store):
+                            self.table[self.entry(first, count)] = j
+                        count += 1
+        return count
 
     @ti.func
     def build(self, positions: ti.template(), tags: ti.template(), listed_tag: ti.template(), n):
-        """Lists for the slots [0, n) whose tag is `listed_tag`, from sorted-order positions."""
+        """Lists for the slots [0, n) whose tag is `listed_tag`, from sorted-order positions
+        (at most `rows` such slots)."""
         ti.loop_config(serialize=True)  # on the launching thread: no wake-up of the pool
         for _ in range(1):
             self.overflow[None] = 0
             self.reach[None] = 0
-        for k in range(n):
-            count = 0
-            owned = 0
+            self.longest[None] = 0
+        self.number_rows(tags, listed_tag, n)
+        for k in range(n):  # 1. each row's length
             if tags[k] == listed_tag:
-                xi = positions[k]
-                base = self.grid.cell_coord(xi)
-                for group in range(self.grid.row_groups):
-                    for r in ti.static(range(self.grid.rows_unrolled)):
-                        span = self.grid.row_range(base, group * self.grid.rows_unrolled + r)
-                        for j in range(span[0], span[1]):
-                            x_ij = xi - positions[j]
-                            if x_ij.dot(x_ij) < self.radius2 and j != k:
-                                if count < self.width:
-                                    self.index[self.at(k, count)] = j
-                                count += 1
-                if count > self.width:
-                    ti.atomic_max(self.overflow[None], count)
-                    count = self.width
-                owned = self.put_owned_first(k, count, tags, listed_tag)
-            self.count[k] = count
-            self.owned_count[k] = owned
+                self.row_count[self.row_of[k]] = self.search(positions, k, False, 0)
+        n_rows = self.row_of[n]
+        n_slices = (n_rows + self.slice - 1) // self.slice
+        for g in range(n_slices):  # 2. the slices' sizes, scanned into their offsets
+            longest = 0
+            for r in range(g * self.slice, ti.min((g + 1) * self.slice, n_rows)):
+                longest = ti.max(longest, self.row_count[r])
+            self.slice_size[g] = longest * self.slice
+            ti.atomic_max(self.longest[None], longest)
+        exclusive_scan(self.slice_size, self.slice_start, self.slice_block, n_slices, self.scan_block)
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            used = self.slice_start[n_slices]
+            self.entries_built[None] = used
+            if used > ti.static(self.rows * self.width):  # (width, not the table's size: see the tests)
+                self.overflow[None] = used
+        for k in range(n):  # 3. the rows, owned pairs first (none when the pool is too small)
+            if tags[k] == listed_tag:
+                row = self.row_of[k]
+                count = 0
+                owned = 0
+                if self.overflow[None] == 0:
+                    first = self.first(row)
+                    count = self.search(positions, k, True, first)
+                    owned = self.put_owned_first(k, first, count, tags, listed_tag)
+                self.row_count[row] = count
+                self.row_owned[row] = owned
 
     @ti.func
-    def put_owned_first(self, k, count, tags: ti.template(), listed_tag: ti.template()):
-        """Reorder row k so that its owned pairs come first (see the class); their number.
-        Also raises `reach` to this row's farthest owned listed neighbour."""
+    def put_owned_first(self, k, first, count, tags: ti.template(), listed_tag: ti.template()):
+        """Reorder slot k's row (entry 0 at `first`) so that its owned pairs come first (see
+        the class); their number. Also raises `reach` to this row's farthest owned listed neighbour."""
         owned = 0
         farthest = 0
         for m in range(count):
-            j = self.index[self.at(k, m)]
+            j = self.table[self.entry(first, m)]
             if tags[j] != listed_tag or j > k:
                 if tags[j] == listed_tag:
                     farthest = ti.max(farthest, j - k)
-                self.index[self.at(k, m)] = self.index[self.at(k, owned)]
-                self.index[self.at(k, owned)] = j
+                self.table[self.entry(first, m)] = self.table[self.entry(first, owned)]
+                self.table[self.entry(first, owned)] = j
                 owned += 1
         if farthest > self.reach[None]:
             ti.atomic_max(self.reach[None], farthest)
         return owned
+
+
+class _SlotView:
+    """One array of NeighbourLists.by_slot() as a field-like object (`to_numpy()`)."""
+
+    def __init__(self, lists: NeighbourLists, name: str):
+        self.lists = lists
+        self.name = name
+
+    def to_numpy(self):
+        return self.lists.by_slot()[self.name]

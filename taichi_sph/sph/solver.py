@@ -58,6 +58,10 @@ from taichi_sph.sph.neighbours import NeighbourGrid, NeighbourLists
 from taichi_sph.sph.particles import FLUID, RETIRED, Particles, key_stride
 from taichi_sph.sph.probes import ProbeSet
 
+# the neighbour lists' pool, in the lattice's neighbours within 2h + skin a row (see Simulation)
+WATER_CROWDING = 1.15
+WATER_CROWDING_GPU = 1.4
+
 # the step's status array: the health field's four values, then dt and the largest squared
 # drift (floats: a particle index is exact in f32 up to 2^24, 16.7 million)
 STATUS_CODE, STATUS_PARTICLE, STATUS_FLAGS, STATUS_RETIRED, STATUS_DT, STATUS_DRIFT2 = range(6)
@@ -163,9 +167,14 @@ class Simulation:
         # cells span the lists' reach, so point queries (probes, the renderer) between builds
         # still find every particle within 2h among the cells binned at the build
         self.grid = NeighbourGrid(lower, upper, support + self.skin, self.particles.capacity, reach=grid_reach)
-        crowding = 2.0 if scene.air is None else max(2.0, scene.air.max_compression)
+        # the lists' pool, in neighbours of the lattice within 2h + skin a row on average
+        # (NeighbourLists): plate3d's rows average 0.9 of them at most through the impact, its
+        # longest 1.56; a GPU's slices of 32 rows are padded to their longest row, hence more
+        crowding = WATER_CROWDING_GPU if self.backend.is_gpu else WATER_CROWDING
+        if scene.air is not None:  # the air's compression (air.max_compression)
+            crowding = max(crowding, scene.air.max_compression)
         self.lists = NeighbourLists(self.grid, support + self.skin, scene.resolution.dx, self.particles.capacity,
-                                    column_major=self.backend.is_gpu, crowding=crowding)
+                                    self.particles.n_fluid, column_major=self.backend.is_gpu, crowding=crowding)
         self.boundaries = Boundaries(scene, self.particles)
         # each pair once on a CPU, where threads are few and float atomics dear; each pair
         # from both sides on a GPU, where one thread per particle needs no coordination
@@ -482,8 +491,10 @@ class Simulation:
             timer("grid", time.perf_counter() - start)
         overflow = int(self.lists.overflow[None])
         if overflow:
+            lists = self.lists
             raise BlowUp(LIST_OVERFLOW, self.step_count, self.time, -1, None,
-                         f" ({overflow} needed, {self.lists.width} held)")
+                         f" ({overflow} entries needed, {lists.rows * lists.width} held: {lists.width} a row"
+                         f" for {lists.rows} rows)")
         self.bottom_at_build = bottom
         self.drift = 0.0
         self.lists_valid = True
