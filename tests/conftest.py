@@ -12,6 +12,16 @@ from taichi_sph.platform import backend
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ROOT / "scenes"
+# `python -c WITHOUT_DASK ARGS...` runs the command line as the base install does, the cluster
+# extra absent: an import hook makes dask, distributed and dask_jobqueue unimportable
+WITHOUT_DASK = ("import sys\n"
+                "class NoDask:\n"
+                "    def find_spec(self, name, path=None, target=None):\n"
+                "        if name.split('.')[0] in ('dask', 'distributed', 'dask_jobqueue'):\n"
+                "            raise ModuleNotFoundError(f'No module named {name!r}')\n"
+                "sys.meta_path.insert(0, NoDask())\n"
+                "from taichi_sph import cli\n"
+                "sys.exit(cli.main(sys.argv[1:]))\n")
 ALL_ARCHES = ("cpu", "vulkan", "cuda", "metal")
 # The backends of the `arch` fixture with the cpu one in the quick tier (`pytest -m quick`):
 # @pytest.mark.parametrize("arch", QUICK_ON_CPU, indirect=True) on a test that takes `arch`.

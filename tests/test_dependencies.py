@@ -9,7 +9,7 @@ import re
 import sys
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, WITHOUT_DASK
 
 from taichi_sph.config.tomlcompat import tomllib
 
@@ -87,17 +87,8 @@ def test_run_report_and_render_need_no_dask(tmp_path):
     import subprocess
 
     out = tmp_path / "still.h5"
-    blocker = ("import sys\n"
-               "class NoDask:\n"
-               "    def find_spec(self, name, path=None, target=None):\n"
-               "        if name.split('.')[0] in ('dask', 'distributed', 'dask_jobqueue'):\n"
-               "            raise ModuleNotFoundError(f'No module named {name!r}')\n"
-               "sys.meta_path.insert(0, NoDask())\n"
-               "from taichi_sph import cli\n"
-               "sys.exit(cli.main(sys.argv[1:]))\n")
-
     def taichi_sph(*args):
-        return subprocess.run([sys.executable, "-c", blocker, *args], cwd=tmp_path, capture_output=True, text=True,
+        return subprocess.run([sys.executable, "-c", WITHOUT_DASK, *args], cwd=tmp_path, capture_output=True, text=True,
                               timeout=300)
 
     done = taichi_sph("run", "hydrostatic2d", "--set", "time.end=0.002", "--out", str(out), "--quiet",

@@ -18,20 +18,12 @@ import sys
 
 import h5py
 import pytest
-from conftest import ROOT
+from conftest import ROOT, WITHOUT_DASK
 
 from taichi_sph import cli
 from taichi_sph.studies import cluster
 from taichi_sph.studies.study_bookkeeping import spread
 
-NO_DASK = ("import sys\n"
-           "class NoDask:\n"
-           "    def find_spec(self, name, path=None, target=None):\n"
-           "        if name.split('.')[0] in ('dask', 'distributed', 'dask_jobqueue'):\n"
-           "            raise ModuleNotFoundError(f'No module named {name!r}')\n"
-           "sys.meta_path.insert(0, NoDask())\n"
-           "from taichi_sph import cli\n"
-           "sys.exit(cli.main(sys.argv[1:]))\n")
 SWEEP = ("--grid", "time.end=0.0002,0.0004", "--set", "resolution.dx=0.04", "--jobs", "2")
 NAMES = ["plate2d_time.end=0.0002", "plate2d_time.end=0.0004"]
 VOLATILE = ("wall_time", "elapsed", "worker")  # a run's times, and the Dask worker's address ('' in the pool)
@@ -39,7 +31,7 @@ VOLATILE = ("wall_time", "elapsed", "worker")  # a run's times, and the Dask wor
 
 def sweep(out, dask: bool) -> subprocess.CompletedProcess:
     """`taichi-sph sweep OUT` of the two cases, with Dask importable or not."""
-    how = ["-m", "taichi_sph"] if dask else ["-c", NO_DASK]
+    how = ["-m", "taichi_sph"] if dask else ["-c", WITHOUT_DASK]
     return subprocess.run([sys.executable, *how, "sweep", str(out), *SWEEP], cwd=ROOT, capture_output=True,
                           text=True, timeout=300)
 
