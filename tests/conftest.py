@@ -4,12 +4,16 @@ cpu always runs; vulkan runs where a Vulkan driver is (CI installs Mesa's lavapi
 cuda and metal are skipped with the reason when absent.
 """
 
+import os
 from pathlib import Path
 
 import pytest
 
 from taichi_sph.platform import backend
 
+# The suite runs without the CPU spinners of --keep-awake (tests/test_awake.py starts its own):
+# two test processes side by side (pytest -n 2) would each spin on the other's cores.
+os.environ.setdefault("TAICHI_SPH_KEEP_AWAKE", "off")
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ROOT / "scenes"
 # `python -c WITHOUT_DASK ARGS...` runs the command line as the base install does, the cluster

@@ -67,6 +67,7 @@ def test_auto_keeps_the_spinners_only_for_a_clear_gain_measured_alternately():
 
 def test_auto_runs_its_measurement_and_keeps_or_stops_the_spinners(monkeypatch):
     monkeypatch.setattr(awake, "wanted", lambda mode, on_cpu_backend: True)
+    awake.stop()  # spinners an earlier test of this process left would answer for the measurement
     try:
         monkeypatch.setattr(awake, "spinners_help", lambda seconds: False)
         assert awake.start("auto", on_cpu_backend=True) == 0 and awake.running() == 0

@@ -225,8 +225,11 @@ def test_slurm_without_a_cluster_file_and_a_file_without_slurm_are_refused(tmp_p
 def test_the_kernel_cache_is_where_taichi_keeps_it(monkeypatch):
     import taichi as ti
 
-    monkeypatch.delenv(cluster.CACHE_ENV, raising=False)
+    # Taichi read $TI_OFFLINE_CACHE_FILE_PATH (set or not) when it started: the same answer
     assert cluster.kernel_cache_dir() == ti.lang.impl.default_cfg().offline_cache_file_path
+    monkeypatch.delenv(cluster.CACHE_ENV, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", "/scratch/xdg")
+    assert cluster.kernel_cache_dir() == "/scratch/xdg/taichi/ticache"
     monkeypatch.setenv(cluster.CACHE_ENV, "/scratch/ticache")
     assert cluster.case_env(cluster.Job("x", (), "x.log"))[cluster.CACHE_ENV] == "/scratch/ticache"
 

@@ -17,6 +17,7 @@ import pytest
 from conftest import ROOT, SCENES
 
 from taichi_sph.config import scene as scene_module
+from taichi_sph.platform import backend
 from taichi_sph.sph.health import PRESSURE_FACTOR
 from taichi_sph.sph.solver import Simulation
 from taichi_sph.sph.sound_speed import NAMES
@@ -29,9 +30,12 @@ def cached_kernels(cache) -> set[str]:
             if not f.endswith((".lock", ".tcb"))}
 
 
-def run_case(cache, *overrides) -> dict:
-    """Run plate2d (COARSE, then `overrides`) with the offline cache at `cache`; its probe series."""
+def run_case(cache, *overrides, env_extra=None, arrays=False) -> dict:
+    """Run plate2d (COARSE, then `overrides`) with the offline cache at `cache`; its probe series
+    (and, with `arrays`, every numeric array the file holds, by path)."""
     env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(cache))
+    env.pop(backend.CFG_OPTIMIZATION_ENV, None)  # the package's default, unless env_extra says
+    env.update(env_extra or {})
     out = cache.parent / "case.h5"
     args = [sys.executable, "-m", "taichi_sph", "run", "plate2d", "--out", str(out), "--force", "--quiet",
             "--keep-awake", "off"]
@@ -40,7 +44,12 @@ def run_case(cache, *overrides) -> dict:
     done = subprocess.run(args, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     with h5py.File(out, "r") as f:
-        return {name: f["probes"][name][:] for name in f["probes"]}
+        if not arrays:
+            return {name: f["probes"][name][:] for name in f["probes"]}
+        found = {}
+        f.visititems(lambda path, item: found.__setitem__(path, item[()])
+                     if isinstance(item, h5py.Dataset) and item.dtype.kind in "fiu" else None)
+        return found
 
 
 def test_a_sweep_over_the_plates_speed_compiles_its_kernels_once(tmp_path):
@@ -108,3 +117,30 @@ def test_the_kernels_sound_speed_values_are_the_scenes(cpu):
     assert sorted(expected) == sorted(NAMES)
     for name, value in expected.items():
         assert getattr(values, name)[None] == pytest.approx(value, rel=1e-6), name
+
+
+@pytest.mark.quick
+def test_taichi_starts_without_its_cfg_optimisation_unless_asked(cpu, monkeypatch):
+    """platform/backend.py turns Taichi's CFG optimisation off (70 % of the compile time);
+    $TI_CFG_OPTIMIZATION gives the choice back to Taichi."""
+    import taichi as ti
+
+    assert ti.lang.impl.current_cfg().cfg_optimization is False
+    monkeypatch.delenv(backend.CFG_OPTIMIZATION_ENV, raising=False)
+    assert backend.compile_options() == {"cfg_optimization": False}
+    monkeypatch.setenv(backend.CFG_OPTIMIZATION_ENV, "1")
+    assert backend.compile_options() == {}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset", ["seed", "accurate"])
+def test_the_cfg_optimisation_changes_no_bit(tmp_path, preset):
+    """The same case compiled with and without Taichi's CFG optimisation: every array the file
+    holds (probes, frames, checkpoint) equal to the bit, so turning it off for the compile time
+    changes no result."""
+    case = (f"numerics.preset={preset}", "time.end=0.002")
+    without = run_case(tmp_path / "off" / "ticache", *case, arrays=True)
+    with_it = run_case(tmp_path / "on" / "ticache", *case, env_extra={backend.CFG_OPTIMIZATION_ENV: "1"}, arrays=True)
+    assert len(without) > 20 and sorted(without) == sorted(with_it)
+    differ = [path for path in without if not (without[path] == with_it[path]).all()]
+    assert not differ, differ

@@ -44,6 +44,20 @@ class Backend:
 
 _current: Backend | None = None
 
+# Taichi's CFG optimisation (store-to-load forwarding and dead-store elimination on its own IR,
+# before LLVM or SPIR-V) is a reaching-definition analysis over each offloaded task; on the
+# fused step and list-building kernels it was 70 % of the compile time (ti.profiler's scoped
+# table: 7.5 of 10.4 s for plate2d). Without it the kernels compile in 2.9 s and give the same
+# bits (every probe, frame and checkpoint array of that run compared; tests/test_kernel_cache.py
+# holds it), the backends' own compilers doing the same forwarding. $TI_CFG_OPTIMIZATION=1
+# turns it back on (docs/performance.md, "Compilation").
+CFG_OPTIMIZATION_ENV = "TI_CFG_OPTIMIZATION"
+
+
+def compile_options() -> dict:
+    """ti.init's compile options: Taichi's CFG optimisation off unless $TI_CFG_OPTIMIZATION says."""
+    return {} if os.environ.get(CFG_OPTIMIZATION_ENV, "") else {"cfg_optimization": False}
+
 
 def init(arch: str = "cpu", fp: int = 32, *, debug: bool = False, kernel_profiler: bool = False) -> Backend:
     """Start Taichi on `arch` with `fp`-bit floats (and Taichi's kernel profiler, for
@@ -69,7 +83,7 @@ def init(arch: str = "cpu", fp: int = 32, *, debug: bool = False, kernel_profile
     real = ti.f32 if fp == 32 else ti.f64
     try:
         ti.init(arch=requested, default_fp=real, default_ip=ti.i32, debug=debug,
-                offline_cache=True, kernel_profiler=kernel_profiler)
+                offline_cache=True, kernel_profiler=kernel_profiler, **compile_options())
     except Exception as exc:  # taichi raises RuntimeError with driver details
         raise BackendError(f"backend {arch!r} failed to start: {exc}") from exc
     started = ti.lang.impl.current_cfg().arch.name
