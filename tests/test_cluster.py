@@ -280,7 +280,7 @@ def test_progress_lines_in_a_log_and_on_a_terminal():
 
 
 def test_a_called_case_is_kept_with_its_inputs(tmp_path):
-    job = cluster.call_job("c", "taichi_sph.studies.study:spread", {"values_by_dx": {}}, tmp_path, cpu=False)
+    job = cluster.call_job("c", "taichi_sph.studies.study_report:spread", {"values_by_dx": {}}, tmp_path, cpu=False)
     result = cluster.run_job(job)
     assert result.ok and result.file == str(tmp_path / "c.json")
     assert cluster.stored_result(tmp_path / "c.json", {"values_by_dx": {}}) == {}

@@ -282,9 +282,9 @@ def test_the_dam_breaks_tables_are_read_as_the_studies_tables_are(tmp_path, monk
     tables with the seed's, and a missing table names the variable."""
     import shutil
 
+    from taichi_sph.analysis import reference_tables as reference
     from taichi_sph.analysis import reference_tables as tables
     from taichi_sph.errors import ReferenceDataError
-    from taichi_sph.studies import reference
 
     shipped = dambreak.load_lobovsky()
     monkeypatch.setenv(tables.REFERENCE_ENV, str(tmp_path))

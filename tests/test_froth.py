@@ -8,7 +8,7 @@ glance"). Measured (2026-12-21, AMD EPYC, cpu f32, the solver of commit 7019555,
 preset's row with its one-sweep scheme of commit fb958f0, the two-sweep scheme's 14.47 bar and
 26.16 bar before; plate2d with
 `--set resolution.dx=0.02 --set time.end=0.002 --set numerics.preset=P --set plate.velocity=V`),
-P2's peak over the experiment's (16.98 and 28.47 bar, taichi_sph/studies/reference/
+P2's peak over the experiment's (16.98 and 28.47 bar, taichi_sph/analysis/reference/
 plate_peak_pressures.csv):
 
 | preset | V = 4 m/s | V = 7 m/s |
@@ -25,9 +25,9 @@ import pytest
 from conftest import SCENES
 from test_physics import run_probes
 
+from taichi_sph.analysis.reference_tables import load_reference
 from taichi_sph.config import scene
 from taichi_sph.sph.solver import Simulation
-from taichi_sph.studies.reference import load_reference
 
 MEASURED = {("seed", 4.0): 1.164, ("seed", 7.0): 1.259, ("accurate", 4.0): 0.860, ("accurate", 7.0): 0.939}
 ABOUT_MEASURED = 0.03  # of the ratio

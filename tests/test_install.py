@@ -176,7 +176,7 @@ def test_the_installed_package_is_the_wheel_not_the_checkout(installed):
     probe = installed.python(
         "import json, sys, taichi, taichi_sph\n"
         "from taichi_sph.config import catalogue\n"
-        "from taichi_sph.studies import reference\n"
+        "from taichi_sph.analysis import reference_tables as reference\n"
         "print(json.dumps(dict(package=taichi_sph.__file__, taichi=taichi.__file__,\n"
         "    scenes=str(catalogue.scene_dir()), names=catalogue.names(),\n"
         "    reference=str(reference.reference_dir()),\n"

@@ -22,7 +22,7 @@ from conftest import ROOT, WITHOUT_DASK
 
 from taichi_sph import cli
 from taichi_sph.studies import cluster
-from taichi_sph.studies.study_bookkeeping import spread
+from taichi_sph.studies.study_report import spread
 
 SWEEP = ("--grid", "time.end=0.0002,0.0004", "--set", "resolution.dx=0.04", "--jobs", "2")
 NAMES = ["plate2d_time.end=0.0002", "plate2d_time.end=0.0004"]
@@ -84,7 +84,7 @@ def test_without_dask_the_called_cases_of_study_and_hard_cases_run_in_the_pool(t
     a case that fails is a failed result, and the others complete."""
     monkeypatch.setitem(sys.modules, "distributed", None)
     inputs = [{"values_by_dx": {"0.02": 1.0 + k, "0.01": 1.5}} for k in range(3)]
-    jobs = [cluster.call_job(f"c{k}", "taichi_sph.studies.study_bookkeeping:spread", kw, tmp_path, cpu=False)
+    jobs = [cluster.call_job(f"c{k}", "taichi_sph.studies.study_report:spread", kw, tmp_path, cpu=False)
             for k, kw in enumerate(inputs)]
     jobs.insert(1, cluster.call_job("broken", "taichi_sph.studies.nowhere:spread", {}, tmp_path, cpu=False))
     ended = []

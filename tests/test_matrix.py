@@ -20,11 +20,11 @@ import numpy as np
 import pytest
 from conftest import ROOT, SCENES
 
-from taichi_sph.analysis import series
+from taichi_sph.analysis import matrix, matrix_figures, reference_tables, series
 from taichi_sph.cli import UsageError
-from taichi_sph.studies import cluster, matrix_report, plots, sweep
+from taichi_sph.studies import cluster, matrix_report, sweep
 
-REFERENCE = matrix_report.reference_dir()
+REFERENCE = reference_tables.reference_dir()
 COARSE = ["resolution.dx=0.04", "time.end=0.002", "output.frame_every=0.0005"]
 # (velocity m/s, aeration fraction, c0 m/s): pure water and the seed's 0.78 % level.
 CASES = [(4.0, 0.0, 350.0), (5.0, 0.0078, 122.0)]
@@ -89,7 +89,7 @@ def acoustic_ratio(t, p, rho0, c0, v, half_width) -> float:
 
 
 def test_report_numbers_equal_the_probe_series(runs, tmp_path):
-    report = matrix_report.build_report(runs)
+    report = matrix_report.read_report(runs)
     assert len(report.cases) == 2
     for path in runs:
         v, aeration, c0, rho0, width, t, series = read_case(path)
@@ -105,7 +105,7 @@ def test_report_numbers_equal_the_probe_series(runs, tmp_path):
                                                     rel=1e-9)
         assert case.n_fluid == 150 * 25 and case.wall_time > 0
 
-    text = matrix_report.write_report(report, tmp_path)
+    text = matrix.write_report(report, tmp_path)
     assert (tmp_path / "report.md").read_text().strip() == text.strip()
     water = report.cases[0]
     assert f"| 4 | P2 | {water.peak('P2').sim_bar:.3f} | 16.98 | {water.peak('P2').ratio_experiment:.2f} |" in text
@@ -121,7 +121,7 @@ def test_report_numbers_equal_the_probe_series(runs, tmp_path):
 
 
 def test_impulses_sit_beside_table_5_for_pure_water_only(runs, tmp_path):
-    report = matrix_report.build_report(runs)
+    report = matrix_report.read_report(runs)
     water, aerated = report.cases
     with h5py.File(water.path, "r") as f:
         t, p2 = f["probes/time"][...], f["probes/P2"][...]
@@ -136,7 +136,7 @@ def test_impulses_sit_beside_table_5_for_pure_water_only(runs, tmp_path):
     assert (impulse.experiment_pa_s, impulse.seed_sph_pa_s) == (207, 166)
     assert impulse.ratio_experiment == pytest.approx(impulse.seed_pa_s / 207)
     assert all(x.experiment_pa_s is None for x in aerated.impulses)
-    text = matrix_report.write_report(report, tmp_path)
+    text = matrix.write_report(report, tmp_path)
     section = text.split("## Pressure impulse")[1].split("## Acoustic")[0]
     assert "| 4 | P2" in section and "| 5 |" not in section
 
@@ -159,18 +159,18 @@ def test_cases_come_from_scene_values_and_missing_references_show_a_dash(runs, t
     lines = (REFERENCE / "plate_peak_pressures.csv").read_text().splitlines()
     (ref / "plate_peak_pressures.csv").write_text(
         "\n".join(line for line in lines if not line.startswith("0.78,122,5,")) + "\n")
-    report = matrix_report.build_report([misleading], reference=matrix_report.load_reference(ref))
+    report = matrix_report.read_report([misleading], reference=reference_tables.load_reference(ref))
     (case,) = report.cases
     assert (case.velocity, case.aeration, case.c0) == (5.0, 0.0078, 122.0)
     assert case.peak("P2").experiment_bar is None and case.peak("P2").ratio_experiment is None
-    text = matrix_report.render_markdown(report)
+    text = matrix.render_markdown(report)
     assert f"| 5 | P2 | {case.peak('P2').sim_bar:.3f} | - | - | - | - |" in text
 
 
 def test_goals_say_which_are_met_and_by_how_much(runs, tmp_path):
     """Each goal recomputed here from the probe series and the reference CSV, with the
     reproduction's numbers (docs/reproduction.md: 5 % / 10 %, 1.2, 10 %, closer than the seed)."""
-    report = matrix_report.build_report(runs)
+    report = matrix_report.read_report(runs)
     goals = {(g.case.path, g.goal): g for g in report.goals()}
     expected_met = overshoots_met = 0
     for path in runs:
@@ -206,7 +206,7 @@ def test_goals_say_which_are_met_and_by_how_much(runs, tmp_path):
             assert edge.met == (ours < seed) and edge.miss == pytest.approx(max(ours - seed, 0))
             expected_met += edge.met
     assert len(goals) == 7
-    text = matrix_report.write_report(report, tmp_path)
+    text = matrix.write_report(report, tmp_path)
     assert f"**{expected_met} of 7 met**" in text and f"- overshoot: {overshoots_met} of 2 met" in text
     with open(tmp_path / "goals.csv") as f:
         rows = list(csv.DictReader(f))
@@ -219,12 +219,12 @@ def test_goal_thresholds_sit_where_the_goals_put_them():
     def case(aeration, ratio, overshoot):
         acoustic = series.AcousticCheck(t_contact=0.0, t_relief=1e-3, mean=ratio, theory=1.0, ratio=ratio,
                                           peak=ratio * overshoot, overshoot=overshoot)
-        return matrix_report.CaseReport(run=None, velocity=4.0, aeration=aeration, c0=350.0, seed_c0=350.0,
+        return matrix.CaseReport(run=None, velocity=4.0, aeration=aeration, c0=350.0, seed_c0=350.0,
                                         rho0=1000.0, dx=0.01, status="complete", wall_time=1.0, n_fluid=1,
                                         steps=1, acoustic=acoustic)
 
     def checks(c):
-        return {g.goal: g for g in matrix_report.goal_checks(c)}
+        return {g.goal: g for g in matrix.goal_checks(c)}
 
     assert checks(case(0.0, 0.951, 1.199))["acoustic mean / theory"].met
     missed = checks(case(0.0, 0.94, 1.25))
@@ -257,7 +257,7 @@ def test_matrix_report_command(runs, tmp_path, capsys):
 
 def test_plots_are_non_empty_pngs(runs, tmp_path):
     notes: list[str] = []
-    paths = plots.write_plots(matrix_report.build_report(runs), tmp_path, notes=notes)
+    paths = matrix_figures.write_plots(matrix_report.read_report(runs), tmp_path, notes=notes)
     names = {p.name for p in paths}
     assert {"series_run0.png", "series_run1.png", "peaks_vs_aeration_V4.png", "peaks_vs_aeration_V5.png",
             "plate_pressure_run0.png", "plate_pressure_run1.png"} == names, notes
@@ -374,9 +374,9 @@ def test_the_models_sit_side_by_side_with_their_mean_log_ratio(runs, tmp_path):
     seed = runs[0]  # V = 4, pure water, c0 = 350
     accurate = relabel(seed, tmp_path / "b.h5", 0.5, numerics__preset="accurate")
     air = relabel(seed, tmp_path / "c.h5", 2.0, air__model="particles")
-    report = matrix_report.build_report([air, seed, accurate])
+    report = matrix_report.read_report([air, seed, accurate])
     assert report.models() == ["seed", "accurate", "air"]
-    text = matrix_report.render_markdown(report)
+    text = matrix.render_markdown(report)
     table = text[text.index("## P2 by model"):text.index("## Peak gauge pressure")]
     header = next(line for line in table.splitlines() if line.startswith("| aeration"))
     assert "P2, seed (bar) | P2, accurate (bar) | P2, air (bar) | experiment (bar)" in header
@@ -395,5 +395,5 @@ def test_the_models_sit_side_by_side_with_their_mean_log_ratio(runs, tmp_path):
             in table)
     # a second seed run of the same case is named, not silently mixed into the column
     again = relabel(seed, tmp_path / "d.h5", 3.0)
-    text = matrix_report.render_markdown(matrix_report.build_report([seed, again]))
+    text = matrix.render_markdown(matrix_report.read_report([seed, again]))
     assert re.search(r"seed: (run0|d)\.h5 shown; (d|run0)\.h5 also in the set", text)

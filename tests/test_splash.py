@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
-from taichi_sph.analysis import splash
+from taichi_sph.analysis import matrix, reference_tables, splash
 from taichi_sph.io.hdf5 import read_run
 from taichi_sph.studies import matrix_report, sweep
 
@@ -142,8 +142,8 @@ def test_sweep_and_matrix_report_take_the_3d_scene_by_name(tmp_path):
     assert len(files) == 2
     with h5py.File(files[0], "r") as f:
         assert int(f["scene"].attrs["scene.dim"]) == 3
-    report = matrix_report.build_report([str(p) for p in files], reference=matrix_report.load_reference(None))
-    text = matrix_report.write_report(report, tmp_path / "report")
+    report = matrix_report.read_report([str(p) for p in files], reference=reference_tables.load_reference(None))
+    text = matrix.write_report(report, tmp_path / "report")
     assert "experiment" in text and "P2" in text
     peaks = (tmp_path / "report" / "peaks.csv").read_text()
     assert "experiment" in peaks.splitlines()[0]

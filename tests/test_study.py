@@ -9,16 +9,16 @@ import numpy as np
 import pytest
 
 from taichi_sph.errors import UsageError
-from taichi_sph.studies import study
+from taichi_sph.studies import study, study_report
 
 
 @pytest.mark.quick
 def test_spread_is_relative_to_the_finest_dx():
-    got = study.spread({0.04: 12.0, 0.02: 11.0, 0.01: 10.0})
+    got = study_report.spread({0.04: 12.0, 0.02: 11.0, 0.01: 10.0})
     assert got == pytest.approx({0.04: 0.2, 0.02: 0.1, 0.01: 0.0})
-    assert study.spread({}) == {}
-    assert math.isnan(study.spread({0.02: 1.0, 0.01: 0.0})[0.02])  # finest is 0: undefined
-    assert math.isnan(study.spread({0.02: 1.0, 0.01: math.nan})[0.02])
+    assert study_report.spread({}) == {}
+    assert math.isnan(study_report.spread({0.02: 1.0, 0.01: 0.0})[0.02])  # finest is 0: undefined
+    assert math.isnan(study_report.spread({0.02: 1.0, 0.01: math.nan})[0.02])
 
 
 # --------------------------------------------------------------------------- Richardson
@@ -31,7 +31,7 @@ def test_spread_is_relative_to_the_finest_dx():
 def test_richardson_gives_back_the_limit_and_order_of_an_analytic_sequence(order, coarsest, dxs):
     limit = 15.0e5  # f = f* + C h^p, C making the coarsest of the three finest 20 % above or 10 % below f*
     coefficient = coarsest * limit / dxs[-3] ** order
-    fit = study.richardson({h: limit + coefficient * h ** order for h in dxs})
+    fit = study_report.richardson({h: limit + coefficient * h ** order for h in dxs})
     assert fit.defined and fit.note == ""
     assert fit.order == pytest.approx(order, rel=1e-9)
     assert fit.value == pytest.approx(limit, rel=1e-12)
@@ -42,7 +42,7 @@ def test_richardson_gives_back_the_limit_and_order_of_an_analytic_sequence(order
 def test_richardson_uses_the_three_finest():
     # the coarsest point is off the power law; the three finest are on it
     values = {0.08: 99.0, 0.04: 10 + 0.04 ** 2, 0.02: 10 + 0.02 ** 2, 0.01: 10 + 0.01 ** 2}
-    fit = study.richardson(values)
+    fit = study_report.richardson(values)
     assert fit.order == pytest.approx(2.0) and fit.value == pytest.approx(10.0, rel=1e-12)
 
 
@@ -58,14 +58,14 @@ def test_richardson_uses_the_three_finest():
     ({0.04: 18.0, 0.03: 18.5, 0.01: 19.0}, "ratios differ"),
 ])
 def test_richardson_order_is_undefined_and_the_value_the_finests(values, reason):
-    fit = study.richardson(values)
+    fit = study_report.richardson(values)
     assert not fit.defined and math.isnan(fit.order)
     assert fit.value == values[min(values)]
     assert reason in fit.note
 
 
 def test_an_empty_sequence_has_no_extrapolation():
-    fit = study.richardson({})
+    fit = study_report.richardson({})
     assert math.isnan(fit.value) and not fit.defined and "three needed" in fit.note
 
 
@@ -94,7 +94,7 @@ def _plate_runs():
 
 def test_measure_rows_carry_both_presets_their_references_and_the_models_error():
     runs = _plate_runs()
-    rows = study.measure_rows(runs)
+    rows = study_report.measure_rows(runs)
     assert len(rows) == 12 and {r["preset"] for r in rows} == {"seed", "accurate"}
     assert "error" not in runs[0] and "values" in runs[0]  # the input is left alone
     acoustic = [r for r in rows if r["measure"] == "acoustic mean" and r["preset"] == "accurate"]
@@ -109,7 +109,7 @@ def test_measure_rows_carry_both_presets_their_references_and_the_models_error()
         assert [r["error"] for r in peak] == pytest.approx([(r["value"] - limit) / limit for r in peak])
         assert [r["model_error"] for r in peak] == pytest.approx([r["value"] / EXPERIMENT - 1 for r in peak])
         assert peak[-1]["spread"] == 0.0  # each preset's curve is its own
-    fits = {f["preset"]: f for f in study.extrapolations(rows)}
+    fits = {f["preset"]: f for f in study_report.extrapolations(rows)}
     assert fits["seed"]["fit"].value == pytest.approx(20e5)
     assert fits["accurate"]["model_error"] == pytest.approx(14.5 / 16.98 - 1)
     assert fits["accurate"]["dxs"] == [0.04, 0.02, 0.01]
@@ -118,18 +118,18 @@ def test_measure_rows_carry_both_presets_their_references_and_the_models_error()
 def test_a_non_monotone_peak_is_measured_against_the_finest():
     runs = [_run("plate", "seed", dx, {"acoustic mean": THEORY, "P2 peak": v}, 1.0)
             for dx, v in ((0.04, 18e5), (0.02, 20e5), (0.01, 19e5))]
-    peak = [r for r in study.measure_rows(runs) if r["measure"] == "P2 peak"]
+    peak = [r for r in study_report.measure_rows(runs) if r["measure"] == "P2 peak"]
     assert [r["reference_is"] for r in peak] == ["finest dx"] * 3 and all(math.isnan(r["order"]) for r in peak)
     assert [r["error"] for r in peak] == pytest.approx([18 / 19 - 1, 20 / 19 - 1, 0.0])
-    assert "non-monotone" in study.markdown(study.measure_rows(runs))
+    assert "non-monotone" in study_report.markdown(study_report.measure_rows(runs))
 
 
 def test_a_failed_run_and_a_measure_that_could_not_be_made_are_nan_with_the_reason():
     runs = [_run("piston", "seed", 0.04, {"plateau": THEORY, "front z075": 1.2 * THEORY, "front z040": math.nan},
                  1.0, problems={"front z040": "p never reaches the level"}),
-            _run("piston", "seed", 0.02, {m: math.nan for m in study.MEASURES["piston"]}, math.nan,
+            _run("piston", "seed", 0.02, {m: math.nan for m in study_report.MEASURES["piston"]}, math.nan,
                  status="failed: killed")]
-    rows = study.measure_rows(runs)
+    rows = study_report.measure_rows(runs)
     assert [(r["measure"], r["dx"]) for r in rows] == [(m, dx) for m in ("plateau", "front z075", "front z040")
                                                        for dx in (0.04, 0.02)]  # a curve's rows together
     coarse, fine = rows[::2], rows[1::2]
@@ -141,11 +141,11 @@ def test_a_failed_run_and_a_measure_that_could_not_be_made_are_nan_with_the_reas
 
 def test_dominance_counts_points_at_most_as_costly_and_as_wrong():
     better = [(1.0, 0.1), (4.0, 0.01)]
-    assert study.dominated(better, [(2.0, 0.2), (5.0, 0.05), (0.5, 0.5)]) == 2  # nothing is cheaper than 0.5 s
-    assert study.dominated(better, [(2.0, 0.05)]) == 0  # cheaper than the 4 s point, better than the 1 s one
-    assert study.dominated(better, [(1.0, 0.1)]) == 1  # equal counts
-    assert study.dominated([(math.nan, 0.0)], [(1.0, 1.0)]) == 0
-    d = {(x["case"], x["measure"]): x for x in study.dominance(study.measure_rows(_plate_runs()))}
+    assert study_report.dominated(better, [(2.0, 0.2), (5.0, 0.05), (0.5, 0.5)]) == 2  # nothing is cheaper than 0.5 s
+    assert study_report.dominated(better, [(2.0, 0.05)]) == 0  # cheaper than the 4 s point, better than the 1 s one
+    assert study_report.dominated(better, [(1.0, 0.1)]) == 1  # equal counts
+    assert study_report.dominated([(math.nan, 0.0)], [(1.0, 1.0)]) == 0
+    d = {(x["case"], x["measure"]): x for x in study_report.dominance(study_report.measure_rows(_plate_runs()))}
     # the accurate runs take half the time; their P2 peaks err less against their own limit at every dx
     assert (d["plate", "P2 peak"]["dominated"], d["plate", "P2 peak"]["of"]) == (3, 3)
     assert d["plate", "P2 peak"]["back"] == 0
@@ -248,10 +248,10 @@ def test_specs_run_coarse_to_fine_with_the_presets_alternating():
     assert accurate.load_scene().time.scheme == "symplectic1"
     assert study.CaseSpec("plate", 0.04, None, None, None).load_scene().time.scheme == "euler"
     # the piston scene's 1.1 m tank is too short for dx = 0.04: the study makes it taller
-    assert "tank.height=1.17" in study.overrides_for(study.CaseSpec("piston", 0.04, None, None, None))
-    fine = study.overrides_for(study.CaseSpec("piston", 0.02, None, None, None))
+    assert "tank.height=1.17" in study.CaseSpec("piston", 0.04, None, None, None).overrides()
+    fine = study.CaseSpec("piston", 0.02, None, None, None).overrides()
     assert not any(o.startswith("tank.height") for o in fine)
-    assert "time.end=0.002" in study.overrides_for(study.CaseSpec("plate", 0.04, None, None, None))
+    assert "time.end=0.002" in study.CaseSpec("plate", 0.04, None, None, None).overrides()
 
 
 # --------------------------------------------------------------------------- outputs
@@ -265,7 +265,7 @@ def test_a_stubbed_study_writes_both_presets_to_csv_markdown_and_plot(tmp_path, 
     assert study.cmd_study(_args(out_dir=str(out), dx="0.04,0.02,0.01", cases="plate")) == 0
     with open(out / "study.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert list(rows[0]) == list(study.COLUMNS) and len(rows) == 12
+    assert list(rows[0]) == list(study_report.COLUMNS) and len(rows) == 12
     assert {(r["preset"], r["measure"]) for r in rows} == {(p, m) for p in ("seed", "accurate")
                                                            for m in ("acoustic mean", "P2 peak")}
     md = (out / "study.md").read_text()

@@ -9,7 +9,7 @@ colours): the file is a third of a full-colour PNG's, without the bands that a p
 to the picture (median cut) leaves in the smooth pressure field.
 p2_vs_experiment.png: the pressure at the plate centre (P2) against time, the impact and the
 whole run, with the peak measured in the FROTH drop tests and the seed SPH's peak
-(taichi_sph/studies/reference/plate_peak_pressures.csv, V = 4 m/s, pure water).
+(taichi_sph/analysis/reference/plate_peak_pressures.csv, V = 4 m/s, pure water).
 """
 
 from __future__ import annotations

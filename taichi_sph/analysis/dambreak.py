@@ -23,11 +23,11 @@ H. Released at t = 0, it runs along the floor to the wall at x = L.
   sensor that averages over that time would read. At coarse dx the lowest sensor's raw peak is
   a sub-millisecond spike, the water hammer of the front's first particles, which the mean
   over a millisecond or more removes (docs/dambreak.md, "The lowest sensor"). Lobovsky et al. give, for each of their
-  four sensors, the statistics of the impact peak over 100 repeats (studies/reference/
+  four sensors, the statistics of the impact peak over 100 repeats (analysis/reference/
   lobovsky_2014.csv); a probe is matched to the sensor at its height when the run is their
   H = 300 mm set-up.
 
-The reference tables ship in taichi_sph/studies/reference/ and are read through
+The reference tables ship in taichi_sph/analysis/reference/ and are read through
 analysis/reference_tables.py, as the studies' tables are ($TAICHI_SPH_REFERENCE_DIR applies).
 """
 

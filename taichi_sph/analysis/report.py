@@ -186,7 +186,7 @@ def dambreak_lines(d: dambreak.DamBreak) -> list[str]:
         lines.append(f"  mean {window}: the largest mean of the probe's series over that time (report --window)")
     if any(p.sensor is not None for p in d.probes):
         lines.append("  experiment: Lobovsky et al. (2014), H = 300 mm, 100 repeats: median [2.5-97.5 % band] "
-                     "of the first impact's peak (studies/reference/lobovsky_2014.csv)"
+                     "of the first impact's peak (analysis/reference/lobovsky_2014.csv)"
                      + ("; in band: the peak / the mean" if windowed else ""))
     lines += [f"  note: {n}" for n in d.notes]
     return lines

@@ -14,9 +14,9 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from taichi_sph.analysis.reference_tables import ReferenceTables, load_reference, same_aeration
 from taichi_sph.config import scene as scene_mod
 from taichi_sph.studies import sweep
-from taichi_sph.studies.reference import ReferenceTables, load_reference, same_aeration
 from taichi_sph.units import MS_PER_S, PA_PER_BAR, PERCENT
 
 if TYPE_CHECKING:  # analysis.cushion reads sph.mixture, which imports taichi: loaded when a case is solved,

@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from taichi_sph.analysis import series
+from taichi_sph.analysis.tables import markdown_table
 from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
 from taichi_sph.platform import awake, backend
 from taichi_sph.studies import cases, cluster
-from taichi_sph.studies.tables import markdown_table
 
 
 @dataclass

@@ -29,11 +29,10 @@ OUT_DIR/study.md (the rows, the extrapolations and which preset dominates) and O
 dx). Each run's row is kept in OUT_DIR/cases/<stem>.json (with its log beside it), so a rerun
 with the same options takes the rows already made and runs only the others (--redo runs them all).
 
-This module runs the cases (run_study: each run_case in a process of its own, case_row) and
-holds the command (its options, add_parser and cmd_study). The rest is in three modules beside
-it, whose names it re-exports: study_cases.py (the cases, CaseSpec, MEASURES and how each is
-measured), study_bookkeeping.py (spread, richardson, measure_rows, dominance, timed_wall) and
-study_report.py (study.csv, study.md, study.png).
+This module holds the cases (CaseSpec, the scenes' overrides), how each run is measured from
+its probe series (measure), running them (run_study: each run_case in a process of its own,
+case_row) and the command (add_parser, cmd_study). From the run rows to the table and its
+outputs (study.csv, study.md, study.png) is studies/study_report.py's.
 """
 
 from __future__ import annotations
@@ -41,76 +40,179 @@ from __future__ import annotations
 import math
 import sys
 import time as clock
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from taichi_sph.analysis import series
+from taichi_sph.analysis.reference_tables import load_reference
 from taichi_sph.config.scene import PRESETS
 from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
 from taichi_sph.platform import awake, backend
-from taichi_sph.studies import cluster
-from taichi_sph.studies.study_bookkeeping import (
-    CONVERGED,
-    Extrapolation,
-    dominance,
-    dominated,
-    extrapolations,
-    measure_rows,
-    richardson,
-    spread,
-    timed_wall,
-)
-from taichi_sph.studies.study_cases import (
-    CASES,
-    EXTRAPOLATED,
-    FRONT_ARRIVAL,
-    MEASURES,
-    PEAK,
-    PISTON_FROM,
-    PISTON_FRONT_PROBES,
-    PISTON_PROBE,
-    PLATE_END,
-    PLATE_EXPERIMENT_BAR,
-    PLATE_PROBE,
-    PLATE_VELOCITY,
-    SCENES,
-    CaseSpec,
-    front_peak,
-    measure,
-    overrides_for,
-    piston_height,
-    piston_value,
-    plate_reference_pa,
-    plate_value,
-)
-from taichi_sph.studies.study_report import (
-    COLUMNS,
-    PANELS,
-    PRESET_COLOURS,
-    markdown,
-    plot,
-    write_csv,
-    write_outputs,
-)
+from taichi_sph.studies import cases, cluster
+from taichi_sph.studies.study_report import MEASURES, PEAK, measure_rows, write_outputs
+from taichi_sph.units import PA_PER_BAR
 
-# the names of study_cases, study_bookkeeping and study_report that other modules and the tests
-# take from here, beside this module's own
-__all__ = [
-    "CASES", "SCENES", "PLATE_VELOCITY", "PLATE_END", "PLATE_PROBE", "PLATE_EXPERIMENT_BAR", "PISTON_PROBE",
-    "PISTON_FRONT_PROBES", "PISTON_FROM", "FRONT_ARRIVAL", "PEAK", "MEASURES", "EXTRAPOLATED", "CaseSpec",
-    "overrides_for", "piston_height", "piston_value", "front_peak", "plate_value", "measure", "plate_reference_pa",
-    "CONVERGED", "Extrapolation", "spread", "richardson", "measure_rows", "extrapolations", "dominated",
-    "dominance", "timed_wall",
-    "COLUMNS", "PANELS", "PRESET_COLOURS", "write_csv", "markdown", "plot", "write_outputs",
-    "CASES_DIR", "run_case", "case_row", "run_study", "specs_from_args", "add_parser", "study_notes", "cmd_study",
-]
-
+CASES = ("piston", "plate")
 CASES_DIR = "cases"  # OUT_DIR/cases: a JSON row and a log per run
+SCENES = {"piston": "piston2d", "plate": "plate2d"}
+PLATE_VELOCITY = 4.0  # m/s
+PLATE_END = 0.002  # s: the impact, before the floor's echo and the cavitation
+PLATE_PROBE = "P2"
+PLATE_EXPERIMENT_BAR = 16.98  # FROTH P2 peak at V = 4 m/s, pure water (seed Table 1)
+PISTON_PROBE = "plate"
+PISTON_FRONT_PROBES = ("z075", "z040")  # fixed probes 0.25 m and 0.6 m below the surface
+PISTON_FROM = 0.25  # the plateau is averaged over [PISTON_FROM * end, end]
+FRONT_ARRIVAL = 0.5  # the front has reached a fixed probe when it reads this fraction of theory
+
+
+def piston_value(t: np.ndarray, p: np.ndarray, end: float) -> float:
+    """Mean of the plate probe's samples with PISTON_FROM * end < t < end (as tests/test_physics)."""
+    window = (t > PISTON_FROM * end) & (t < end)
+    return float(np.mean(p[window])) if window.any() else math.nan
+
+
+def front_peak(t: np.ndarray, p: np.ndarray, theory: float, c0: float, height: float) -> float:
+    """Largest sample of a fixed probe `height` above the floor while the piston's front passes:
+    from its arrival (p first reaches FRONT_ARRIVAL * theory) until the floor's echo can be
+    back, 2 height / c0 later. ValueError when the front never reaches the probe."""
+    arrival = series.contact_time(t, p, FRONT_ARRIVAL * theory)
+    window = (t >= arrival) & (t <= arrival + 2.0 * height / c0)
+    return float(np.max(p[window], initial=np.interp(arrival, t, p)))
+
+
+def plate_value(t: np.ndarray, p: np.ndarray, rho0: float, c0: float, v: float, depth: float) -> float:
+    """Largest sample inside series.impact_window; NaN when the probe sees no contact."""
+    if len(t) < 2:
+        return math.nan
+    mask = series.impact_window(t, p, rho0, c0, v, depth)
+    return float(np.max(p[mask])) if mask.any() else math.nan
+
+
+def measure(case: str, t: np.ndarray, probes: dict[str, np.ndarray], s) -> tuple[dict, dict]:
+    """The case's MEASURES from its probe series: ({measure: value (Pa)}, {measure: why it is
+    NaN}) for the Scene `s` that made them."""
+    rho0, c0, v = s.fluid.rho0, s.c0, s.plate.velocity
+    theory = series.acoustic_theory(rho0, c0, v)
+    values, problems = {}, {}
+
+    def take(name, compute):
+        try:
+            values[name] = float(compute())
+        except ValueError as exc:
+            values[name], problems[name] = math.nan, str(exc)
+
+    if case == "piston":
+        heights = {pr.name: float(pr.position[-1]) for pr in s.probes}
+        take("plateau", lambda: piston_value(t, probes[PISTON_PROBE], s.time.end))
+        for name in PISTON_FRONT_PROBES:
+            take(f"front {name}", lambda name=name: front_peak(t, probes[name], theory, c0, heights[name]))
+    else:
+        p = probes[PLATE_PROBE]
+        take("acoustic mean", lambda: series.acoustic_check(t, p, rho0, c0, v, s.plate.width / 2).mean)
+        take(PEAK, lambda: plate_value(t, p, rho0, c0, v, s.tank.water_depth))
+    return values, problems
+
+
+def plate_reference_pa() -> tuple[float, str]:
+    """The experiment's P2 peak at V = 4 m/s, pure water (Pa), and where it came from."""
+    try:
+        tables = load_reference()
+        row = tables.peak(0.0, PLATE_VELOCITY, PLATE_PROBE)
+        if row is not None and row.experiment_bar:
+            return row.experiment_bar * PA_PER_BAR, str(tables.directory)
+    except (OSError, ValueError):  # ReferenceDataError is a ValueError
+        pass
+    return PLATE_EXPERIMENT_BAR * PA_PER_BAR, "built-in value (reference tables not found)"
+
+
+@dataclass
+class CaseSpec(cases.Case):
+    """One run of the study: `case` (piston or plate, its scene SCENES[case]) at spacing dx
+    with the numerics `preset`."""
+
+    case: str
+    dx: float
+    h_over_dx: float | None  # None: the scene's
+    c0: float | None  # None: the scene's
+    end: float | None  # None: the case's default
+    preset: str = "seed"
+
+    @property
+    def name(self) -> str:
+        return self.case
+
+    @property
+    def scene(self) -> str:
+        return SCENES[self.case]
+
+    @property
+    def stem(self) -> str:
+        """The stem of the run's row and log: piston_seed_dx0.04, plate_accurate_dx0.02_h2_c01480, ..."""
+        parts = [f"{self.case}_{self.preset}_dx{self.dx:g}"]
+        parts += [f"{label}{value:g}" for label, value in (("h", self.h_over_dx), ("c0", self.c0), ("end", self.end))
+                  if value is not None]
+        return "_".join(parts)
+
+    def overrides(self) -> list[str]:
+        out = [f"numerics.preset={self.preset}", f"resolution.dx={self.dx!r}"]
+        if self.case == "plate":
+            out += [f"plate.velocity={PLATE_VELOCITY!r}", "fluid.aeration=0.0",
+                    f"time.end={self.end if self.end is not None else PLATE_END!r}"]
+        elif self.end is not None:
+            out.append(f"time.end={self.end!r}")
+        if self.h_over_dx is not None:
+            out.append(f"resolution.h_over_dx={self.h_over_dx!r}")
+        if self.c0 is not None:
+            out.append(f"fluid.c0={self.c0!r}")
+        if self.case == "piston":
+            height = piston_height(self)
+            if height is not None:
+                out.append(f"tank.height={height!r}")
+        return out
+
+
+def piston_height(spec: CaseSpec) -> float | None:
+    """A taller tank where the piston scene's (1.1 m) leaves no kernel support above the
+    plate at this dx (dx = 0.04 needs 1.14 m); None where the scene's is enough. Gravity is
+    off in the piston scene and the plate spans the tank, so the air above is inert."""
+    from taichi_sph.config.tomlcompat import tomllib
+
+    raw = tomllib.loads(spec.scene_path().read_text())
+    h_over_dx = spec.h_over_dx if spec.h_over_dx is not None else raw.get("resolution", {}).get("h_over_dx", 1.3)
+    plate = raw.get("plate", {})
+    top = raw["tank"]["water_depth"] + plate.get("gap", 0.0) + plate.get("thickness", 0.0)
+    need = top + 2 * h_over_dx * spec.dx + spec.dx
+    return math.ceil(need * 100) / 100 if need >= raw["tank"]["height"] else None
+
+
+def timed_wall(durations: list[float], kinds: list) -> tuple[float, float]:
+    """Wall time of a run without kernel compilation, and the compilation time.
+
+    The step compiles on its first use of each variant (kinds[i]: which variant step i was,
+    e.g. with or without the Shepard filter). Each such first step is replaced by the median
+    of the other steps of its kind (of all other steps where it is the only one of its kind;
+    left out where it is the only step). compile_s is what the replacement removed."""
+    if len(durations) != len(kinds):
+        raise ValueError(f"durations and kinds differ in length ({len(durations)} and {len(kinds)})")
+    first: dict = {}
+    for i, k in enumerate(kinds):
+        first.setdefault(k, i)
+    compiled = set(first.values())
+    rest = [d for i, d in enumerate(durations) if i not in compiled]
+    wall, compile_s = float(sum(rest)), 0.0
+    for k, i in first.items():
+        same = [d for j, d in enumerate(durations) if kinds[j] == k and j not in compiled]
+        pool = same or rest
+        stand_in = float(np.median(pool)) if pool else 0.0
+        wall += stand_in
+        compile_s += durations[i] - stand_in
+    return wall, compile_s
 
 
 # --------------------------------------------------------------------------- running
+
 
 
 def _probes_needed(case: str) -> tuple[str, ...]:

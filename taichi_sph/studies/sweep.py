@@ -40,12 +40,12 @@ from pathlib import Path
 
 import h5py
 
+from taichi_sph.analysis.reference_tables import load_reference, same_aeration
 from taichi_sph.config import catalogue
 from taichi_sph.config.scene import SceneError, parse_override
 from taichi_sph.errors import EXIT_INTERRUPTED, ReferenceDataError, UsageError
 from taichi_sph.platform import backend
 from taichi_sph.studies import cases, cluster
-from taichi_sph.studies.reference import load_reference, same_aeration
 from taichi_sph.units import PERCENT
 
 __all__ = [

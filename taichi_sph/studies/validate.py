@@ -47,12 +47,12 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from taichi_sph.analysis.tables import markdown_table
 from taichi_sph.config import scene as scene_mod
 from taichi_sph.errors import EXIT_INTERRUPTED, OutputError, UsageError
 from taichi_sph.io.hdf5 import read_run, same_scene_values
 from taichi_sph.platform import awake, backend
 from taichi_sph.studies import hard_cases
-from taichi_sph.studies.tables import markdown_table
 from taichi_sph.studies.validate_types import (  # noqa: F401 (the goals re-exported, for rows added elsewhere)
     AtLeast,
     AtMost,

@@ -1,6 +1,6 @@
 """The built-in checks of `taichi-sph validate` (studies/validate.py): the measures, small
 adapters from a run to the existing analysis (analysis.series and analysis.report,
-studies.study, studies.matrix_results, studies.hard_cases), and the rows, listed by
+studies.study, analysis.matrix, studies.hard_cases), and the rows, listed by
 builtin_checks in the order they run (validate.registry() registers them). A new row is a
 `rows.append(Check(...))` in one of the _add_ functions here (validate.py's docstring says what
 a Check holds; the types are studies/validate_types.py's).
@@ -16,10 +16,10 @@ import functools
 import math
 from collections.abc import Callable
 
-from taichi_sph.analysis import dambreak, series, splash
+from taichi_sph.analysis import dambreak, matrix, series, splash
 from taichi_sph.analysis import report as run_report
-from taichi_sph.studies import cushion_cases, hard_cases, matrix_results, study, sweep
-from taichi_sph.studies.reference import load_reference, same_aeration
+from taichi_sph.analysis.reference_tables import load_reference, same_aeration
+from taichi_sph.studies import cushion_cases, hard_cases, study, sweep
 from taichi_sph.studies.validate_types import (
     AtLeast,
     AtMost,
@@ -128,33 +128,33 @@ def hard_case_metric(name: str) -> Callable[[hard_cases.Outcome], float]:
     return measure
 
 
-def matrix_case_report(run: RunResult) -> matrix_results.CaseReport:
-    return matrix_results.case_report(run.file, load_reference())
+def matrix_case_report(run: RunResult) -> matrix.CaseReport:
+    return matrix.case_report(run.file, load_reference())
 
 
 def p2_over_experiment(run: RunResult) -> float:
-    peak = matrix_case_report(run).peak(matrix_results.ACOUSTIC_PROBE)
+    peak = matrix_case_report(run).peak(matrix.ACOUSTIC_PROBE)
     if peak is None or peak.ratio_experiment is None:
         raise ValueError("no P2 peak or no experiment for this case")
     return peak.ratio_experiment
 
 
 def p2_peak_bar(run: RunResult) -> float:
-    peak = matrix_case_report(run).peak(matrix_results.ACOUSTIC_PROBE)
+    peak = matrix_case_report(run).peak(matrix.ACOUSTIC_PROBE)
     if peak is None or peak.sim_bar is None:
         raise ValueError("no P2 peak")
     return peak.sim_bar
 
 
 def matrix_goals_met(*runs: RunResult) -> float:
-    """How many of matrix-report's accuracy goals (matrix_results.goal_checks) the runs meet."""
-    return float(sum(bool(g.met) for run in runs for g in matrix_results.goal_checks(matrix_case_report(run))))
+    """How many of matrix-report's accuracy goals (matrix.goal_checks) the runs meet."""
+    return float(sum(bool(g.met) for run in runs for g in matrix.goal_checks(matrix_case_report(run))))
 
 
 def matrix_goal_count(velocities=sweep.SEED_VELOCITIES, aerations=sweep.SEED_AERATIONS) -> int:
     """The number of matrix-report goals over the matrix: two per case, three more per pure-water case."""
     pure = sum(same_aeration(a, 0.0) for a in aerations)
-    return len(velocities) * (2 * len(aerations) + (1 + len(matrix_results.EDGE_PROBES)) * pure)
+    return len(velocities) * (2 * len(aerations) + (1 + len(matrix.EDGE_PROBES)) * pure)
 
 
 # --------------------------------------------------------------------------- the registry
@@ -299,7 +299,7 @@ def mean_log_ratio(*runs: RunResult) -> float:
     """Mean over the runs of |ln(P2 peak / experiment)|, the runs without an experiment left out."""
     logs = []
     for run in runs:
-        peak = matrix_case_report(run).peak(matrix_results.ACOUSTIC_PROBE)
+        peak = matrix_case_report(run).peak(matrix.ACOUSTIC_PROBE)
         if peak is not None and peak.ratio_experiment is not None:
             logs.append(abs(math.log(peak.ratio_experiment)))
     if not logs:
@@ -317,7 +317,7 @@ def acoustic_extreme(field_name: str, pick: Callable) -> Callable[..., float]:
 def p2_rise_time_ms(run: RunResult) -> float:
     """P2's rise from the start of its main pulse (a tenth of the peak) to the peak, in ms
     (analysis.series.pulse_impulse, as `taichi-sph report` gives it)."""
-    row = next(r for r in run_report.probe_report(run.file) if r["probe"] == matrix_results.ACOUSTIC_PROBE)
+    row = next(r for r in run_report.probe_report(run.file) if r["probe"] == matrix.ACOUSTIC_PROBE)
     if not math.isfinite(row["rise_time"]):
         raise ValueError("no P2 pulse")
     return row["rise_time"] * 1e3
@@ -326,7 +326,7 @@ def p2_rise_time_ms(run: RunResult) -> float:
 def edge_over_centre(run: RunResult) -> float:
     """The larger edge-probe peak (P1, P3) over the centre's (P2), each the impact window's peak."""
     report = matrix_case_report(run)
-    peaks = [report.peak(n) for n in (matrix_results.ACOUSTIC_PROBE, *matrix_results.EDGE_PROBES)]
+    peaks = [report.peak(n) for n in (matrix.ACOUSTIC_PROBE, *matrix.EDGE_PROBES)]
     if any(p is None or p.sim_bar is None for p in peaks):
         raise ValueError("a plate probe has no peak")
     return max(p.sim_bar for p in peaks[1:]) / peaks[0].sim_bar
@@ -338,7 +338,7 @@ SHAPE_MODELS = ("accurate", "air")  # the models whose pulse shape the air's doc
 def p2_impulse_over_experiment(run: RunResult) -> float:
     """The seed's impulse of P2's main pulse over the experiment's (seed Table 5, pure water);
     a lower bound where the pulse had not fallen back within the impact window."""
-    impulse = next(i for i in matrix_case_report(run).impulses if i.probe == matrix_results.ACOUSTIC_PROBE)
+    impulse = next(i for i in matrix_case_report(run).impulses if i.probe == matrix.ACOUSTIC_PROBE)
     if impulse.ratio_experiment is None:
         raise ValueError("no P2 impulse or no experiment for this case")
     return impulse.ratio_experiment
@@ -354,7 +354,7 @@ def _add_experiment_rows(rows: list[Check], model: str, cases: list, runs: list[
         c0 = None if model == "air" else case.c0
         rows.append(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 peak (bar)"), "full", (run,),
                           p2_peak_bar, None, "README, Results at a glance", unit="bar"))
-        experiment = reference.peak(case.aeration, case.velocity, matrix_results.ACOUSTIC_PROBE)
+        experiment = reference.peak(case.aeration, case.velocity, matrix.ACOUSTIC_PROBE)
         if experiment is not None and experiment.experiment_bar is not None:
             pure = same_aeration(case.aeration, 0.0)
             rows.append(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 peak / experiment"), "full",
@@ -384,7 +384,7 @@ def _add_matrix(rows: list[Check], dx: float) -> dict[str, SceneRun]:
         runs = [SceneRun("plate2d", (f"numerics.preset={preset}", f"resolution.dx={dx!r}", *case.overrides()))
                 for case in cases]
         v4_pure[preset] = next(r for c, r in zip(cases, runs) if c.velocity == 4.0 and same_aeration(c.aeration, 0))
-        _add_experiment_rows(rows, preset, cases, runs, Within(1.0, matrix_results.PEAK_TOLERANCE),
+        _add_experiment_rows(rows, preset, cases, runs, Within(1.0, matrix.PEAK_TOLERANCE),
                              "docs/reproduction.md, accuracy goals (pure water: 10 %)")
         for water, chosen in (("pure water", [r for c, r in zip(cases, runs) if same_aeration(c.aeration, 0)]),
                               ("aerated", [r for c, r in zip(cases, runs) if not same_aeration(c.aeration, 0)])):
@@ -493,7 +493,7 @@ def _add_cushion(rows: list[Check]) -> None:
                           cushion_measure(v, a, "gap_um"), None, "docs/air.md, the lumped cushion", unit="um"))
         rows.append(Check(matrix_row("cushion", v, a, None, "peak after the nominal contact h0 / V (ms)"), "full", (),
                           cushion_measure(v, a, "delay_ms"), None, "docs/air.md, the lumped cushion", unit="ms"))
-        experiment = reference.peak(a, v, matrix_results.ACOUSTIC_PROBE)
+        experiment = reference.peak(a, v, matrix.ACOUSTIC_PROBE)
         if experiment is not None and experiment.experiment_bar is not None:
             rows.append(Check(matrix_row("cushion", v, a, None, "P2 peak / experiment"), "full", (),
                               cushion_measure(v, a, "ratio"), PEAK_GOAL, claim))
@@ -507,7 +507,7 @@ def _add_cushion(rows: list[Check]) -> None:
     claim = "docs/air.md, the lumped cushion, the square plate"
     for case in sweep.matrix_cases():
         v, a = case.velocity, case.aeration
-        experiment = reference.peak(a, v, matrix_results.ACOUSTIC_PROBE)
+        experiment = reference.peak(a, v, matrix.ACOUSTIC_PROBE)
         if experiment is not None and experiment.experiment_bar is not None:
             rows.append(Check(matrix_row("cushion-square", v, a, None, "P2 peak / experiment"), "full", (),
                               cushion_measure(v, a, "ratio", "square"), PEAK_GOAL, claim))
@@ -545,7 +545,7 @@ def builtin_checks() -> list[Check]:
     _add_cushion(rows)
     v4_pure = _add_matrix(rows, 0.01)
     _add_plate(rows, "full", v4_pure,
-               {"seed": (Within(1.0, matrix_results.MEAN_TOLERANCE_PURE), AtMost(matrix_results.OVERSHOOT_LIMIT)),
+               {"seed": (Within(1.0, matrix.MEAN_TOLERANCE_PURE), AtMost(matrix.OVERSHOOT_LIMIT)),
                 "accurate": (Within(1.0, 0.03), AtMost(1.10))},
                "docs/reproduction.md (seed: 5 %, 1.2); docs/accuracy.md (accurate: 3 %, 1.10)")
     _add_impulse(rows, "full", 0.02)

@@ -24,13 +24,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 from taichi_sph.analysis import bubbly_shock
+from taichi_sph.analysis.matrix import MODEL_ORDER, p2_side_by_side
+from taichi_sph.analysis.reference_tables import load_reference
+from taichi_sph.analysis.tables import markdown_table
 from taichi_sph.errors import UsageError
 from taichi_sph.sph import eos
 from taichi_sph.studies import sweep
-from taichi_sph.studies.matrix_report import p2_side_by_side
-from taichi_sph.studies.matrix_results import MODEL_ORDER
-from taichi_sph.studies.reference import load_reference
-from taichi_sph.studies.tables import markdown_table
 from taichi_sph.studies.validate_checks import (
     AIR_MATRIX_DX,
     GAS_PISTON_FULL,
@@ -90,7 +89,7 @@ def _c0(model: str, case) -> float | None:
 
 
 def p2_table(record: Record) -> str:
-    """The P2 peak of each model over the seed's matrix beside the experiment (matrix_report's table)."""
+    """The P2 peak of each model over the seed's matrix beside the experiment (the matrix report's table)."""
     peaks: dict[tuple[float, float, str], float] = {}
     for case in sweep.matrix_cases():
         for model in TABLE_MODELS:

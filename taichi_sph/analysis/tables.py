@@ -1,4 +1,4 @@
-"""The one Markdown table writer of the study commands (matrix-report, study, hard-cases)."""
+"""The one Markdown table writer (matrix-report, study, hard-cases, validate)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""PNG figures of a plate-impact matrix, in the seed paper's layout (matplotlib, Agg).
+"""PNG figures of a plate-impact matrix (analysis/matrix.py's Report), in the seed paper's layout
+(matplotlib, Agg).
 
 - pressure-time series at P1-P3 for each run, time shifted so that the first P1 peak is
   t = 0, as the seed's Figs 6, 7 and 17 do (plate2d starts the plate on the surface, the
@@ -16,7 +17,6 @@ a global backend or a display: this works headless and beside any other matplotl
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +24,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from taichi_sph.analysis import series
-from taichi_sph.studies.matrix_results import CaseReport, Report, build_report
-from taichi_sph.studies.reference import same_velocity
+from taichi_sph.analysis.matrix import CaseReport, Report
+from taichi_sph.analysis.reference_tables import same_velocity
 from taichi_sph.units import MS_PER_S, PA_PER_BAR, PERCENT
 
 __all__ = ["plot_series", "plot_peaks_against_aeration", "plot_plate_pressure", "write_plots"]
@@ -196,11 +196,9 @@ def _unique(path: Path, used: set[Path]) -> Path:
     return candidate
 
 
-def write_plots(report_or_files: Report | Iterable, out_dir: str | Path,
-                notes: list[str] | None = None) -> list[Path]:
-    """Write every figure as PNG into out_dir; return their paths. Figures that cannot be
-    drawn are left out with a line appended to `notes` (when given)."""
-    report = report_or_files if isinstance(report_or_files, Report) else build_report(report_or_files)
+def write_plots(report: Report, out_dir: str | Path, notes: list[str] | None = None) -> list[Path]:
+    """Write every figure of the report (analysis.matrix) as PNG into out_dir; return their paths.
+    Figures that cannot be drawn are left out with a line appended to `notes` (when given)."""
     notes = notes if notes is not None else []
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
