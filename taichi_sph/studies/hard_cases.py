@@ -297,42 +297,23 @@ def _did_not_run(name: str, dx: float | None, message: str) -> Outcome:
 def run_cases(names: list[str], dx: float | None, out: Path, *, arch: str = "cpu", keep_awake: str = "off",
               scheduler: str = "local", jobs: int | None = None, cluster_config: str | Path | None = None,
               redo: bool = False, on_outcome=None) -> list[Outcome]:
-    """Run the cases `names`, each in its own process on `scheduler` (cluster.session), `jobs`
+    """Run the cases `names`, each in its own process on `scheduler` (cases.run_calls), `jobs`
     at a time (default 1; on slurm / pbs a worker per case); their outcomes in the order of
     `names`. An outcome kept in out/cases from an earlier run with the same inputs is taken as it
     is (unless redo). on_outcome(outcomes so far, the new one, kept) is called as each is made
     (kept False) or found (kept True)."""
-    folder = out / CASES_DIR
-    folder.mkdir(parents=True, exist_ok=True)
     outcomes: list[Outcome | None] = [None] * len(names)
-    todo = []
 
-    def add(k: int, outcome: Outcome, kept: bool = False) -> None:
-        outcomes[k] = outcome
+    def add(k: int, row: dict, kept: bool) -> None:
+        outcomes[k] = Outcome(**row)
         if on_outcome is not None:
-            on_outcome([o for o in outcomes if o is not None], outcome, kept)
+            on_outcome([o for o in outcomes if o is not None], outcomes[k], kept)
 
-    for k, name in enumerate(names):
-        inputs = dict(name=name, dx=dx, arch=arch, keep_awake=keep_awake)
-        job = cluster.call_job(name, "taichi_sph.studies.hard_cases:case_outcome", inputs, folder, cpu=arch == "cpu")
-        stored = None if redo else cluster.stored_result(Path(job.final), inputs)
-        if stored is not None:
-            add(k, Outcome(**stored), kept=True)
-        else:
-            todo.append((k, job, inputs))
-    if todo:
-        progress = cluster.Progress("hard-cases", len(todo))
-
-        def ended(i: int, result: cluster.JobResult) -> None:
-            k, job, inputs = todo[i]
-            stored = cluster.stored_result(Path(job.final), inputs) if result.ok else None
-            add(k, Outcome(**stored) if stored is not None
-                else _did_not_run(names[k], dx, result.message or "no outcome written"))
-
-        with cluster.session(scheduler, cluster.workers_for(scheduler, jobs, len(todo), 1), cluster_config) as run:
-            cluster.announce(progress, run, len(todo))
-            cluster.run_jobs(run.client, [job for _, job, _ in todo], progress,
-                             one_case_per_worker=run.one_case_per_worker, on_result=ended)
+    calls = [(name, "taichi_sph.studies.hard_cases:case_outcome", dict(name=name, dx=dx, arch=arch,
+                                                                       keep_awake=keep_awake)) for name in names]
+    cases.run_calls("hard-cases", calls, out / CASES_DIR, redo=redo, cpu=arch == "cpu",
+                    failed=lambda k, message: _did_not_run(names[k], dx, message).__dict__, on_row=add,
+                    scheduler=scheduler, workers=jobs, cluster_config=cluster_config)
     return outcomes
 
 

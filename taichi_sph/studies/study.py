@@ -292,44 +292,20 @@ def run_study(specs: list[CaseSpec], extra: list[str] = (), on_row=None, *, out_
               arch: str = "cpu", fp: int = 32, keep_awake: str = "off", scheduler: str = "local",
               jobs: int | None = None,
               cluster_config: str | Path | None = None, redo: bool = False) -> list[dict]:
-    """Run every spec, each in its own process on `scheduler` (cluster.session), `jobs` at a
+    """Run every spec, each in its own process on `scheduler` (cases.run_calls), `jobs` at a
     time (default 1; on slurm / pbs a worker per case); the run rows (run_case) in spec order.
     A row kept in out_dir/cases from an earlier run with the same inputs is taken as it is
     (unless redo). on_row(row, kept) is called as each row is made (kept False) or found
     (kept True). measure_rows turns the run rows into the study's table."""
     extra = list(extra)
     reference = plate_reference_pa()[0] if any(sp.case == "plate" for sp in specs) else None
-    folder = Path(out_dir) / CASES_DIR
-    folder.mkdir(parents=True, exist_ok=True)
-    rows: list[dict | None] = [None] * len(specs)
-    todo = []
-    for k, spec in enumerate(specs):
-        inputs = dict(spec=asdict(spec), extra=extra, arch=arch, fp=int(fp), keep_awake=keep_awake,
-                      plate_reference=reference)
-        job = cluster.call_job(spec.stem, "taichi_sph.studies.study:case_row", inputs, folder, cpu=arch == "cpu")
-        stored = None if redo else cluster.stored_result(Path(job.final), inputs)
-        if stored is not None:
-            rows[k] = stored
-            if on_row is not None:
-                on_row(stored, True)
-        else:
-            todo.append((k, job, inputs))
-    if todo:
-        progress = cluster.Progress("study", len(todo))
-
-        def ended(i: int, result: cluster.JobResult) -> None:
-            k, job, inputs = todo[i]
-            row = cluster.stored_result(Path(job.final), inputs) if result.ok else None
-            rows[k] = row if row is not None else _failed_row(specs[k], extra, reference,
-                                                               result.message or "no row written")
-            if on_row is not None:
-                on_row(rows[k], False)
-
-        with cluster.session(scheduler, cluster.workers_for(scheduler, jobs, len(todo), 1), cluster_config) as run:
-            cluster.announce(progress, run, len(todo))
-            cluster.run_jobs(run.client, [job for _, job, _ in todo], progress,
-                             one_case_per_worker=run.one_case_per_worker, on_result=ended)
-    return rows
+    calls = [(spec.stem, "taichi_sph.studies.study:case_row",
+              dict(spec=asdict(spec), extra=extra, arch=arch, fp=int(fp), keep_awake=keep_awake,
+                   plate_reference=reference)) for spec in specs]
+    return cases.run_calls("study", calls, Path(out_dir) / CASES_DIR, redo=redo, cpu=arch == "cpu",
+                           failed=lambda k, message: _failed_row(specs[k], extra, reference, message),
+                           on_row=None if on_row is None else lambda k, row, kept: on_row(row, kept),
+                           scheduler=scheduler, workers=jobs, cluster_config=cluster_config)
 
 
 # --------------------------------------------------------------------------- command line

@@ -440,10 +440,6 @@ def run_cases(out_dir: str | Path, case_list: Sequence[cases.Case], *, extra_ove
         else:
             todo.append((k, *planned))
     _write_record(out_dir, results)
-    if not todo:
-        return results
-    progress = cluster.Progress(label, len(todo))
-    workers = cluster.workers_for(scheduler, jobs, len(todo), os.cpu_count() or 1)
 
     def ended(i: int, outcome: cluster.JobResult) -> None:
         k, job, note = todo[i]
@@ -452,10 +448,8 @@ def run_cases(out_dir: str | Path, case_list: Sequence[cases.Case], *, extra_ove
         if on_result is not None:
             on_result(results[k])
 
-    with cluster.session(scheduler, workers, cluster_config) as run:
-        cluster.announce(progress, run, len(todo))
-        cluster.run_jobs(run.client, [job for _, job, _ in todo], progress,
-                         one_case_per_worker=run.one_case_per_worker, on_result=ended)
+    cases.run_set(label, [job for _, job, _ in todo], scheduler=scheduler, workers=jobs,
+                  default_workers=os.cpu_count() or 1, cluster_config=cluster_config, on_result=ended)
     return results
 
 
