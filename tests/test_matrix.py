@@ -22,6 +22,7 @@ from conftest import ROOT, SCENES
 
 from taichi_sph.analysis import matrix, matrix_figures, reference_tables, series
 from taichi_sph.cli import UsageError
+from taichi_sph.studies import cases as study_cases
 from taichi_sph.studies import cluster, matrix_report, sweep
 
 REFERENCE = reference_tables.reference_dir()
@@ -281,7 +282,7 @@ def test_matrix_takes_the_seed_sound_speeds_from_the_table():
         assert case.c0 == c0
     assert [c.c0 for c in cases[:4]] == [350, 122, 107, 86]
     assert cases[1].stem == "plate2d_V4_a0.78"
-    command = sweep.case_command(cases[1], Path("x.h5"), extra_overrides=["resolution.dx=0.02"])
+    command = study_cases.case_command(cases[1], Path("x.h5"), extra_overrides=["resolution.dx=0.02"])
     assert command[command.index("plate.velocity=4") - 1] == "--set"
     assert "fluid.aeration=0.0078" in command and "fluid.c0=122" in command
     assert command.index("fluid.c0=122") < command.index("resolution.dx=0.02")
@@ -309,8 +310,8 @@ def test_sweep_goes_on_after_a_failure_and_skips_complete_runs(tmp_path):
     assert done.file.stat().st_mtime_ns == stamp
 
     # The same file is stale for a sweep asking another resolution.
-    state, why = sweep._existing_state(done.file, [*sweep.Case(4, 0, 350).overrides(), "resolution.dx=0.02"],
-                                       "cpu", 32)
+    state, why = study_cases.file_state(done.file, sweep.Case(4, 0, 350).load_scene(["resolution.dx=0.02"]),
+                                        "cpu", 32)
     assert state == "stale" and "resolution.dx" in why
 
 

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from taichi_sph.analysis import run_measures
 from taichi_sph.errors import UsageError
 from taichi_sph.studies import study, study_report
 
@@ -127,7 +128,7 @@ def test_a_non_monotone_peak_is_measured_against_the_finest():
 def test_a_failed_run_and_a_measure_that_could_not_be_made_are_nan_with_the_reason():
     runs = [_run("piston", "seed", 0.04, {"plateau": THEORY, "front z075": 1.2 * THEORY, "front z040": math.nan},
                  1.0, problems={"front z040": "p never reaches the level"}),
-            _run("piston", "seed", 0.02, {m: math.nan for m in study_report.MEASURES["piston"]}, math.nan,
+            _run("piston", "seed", 0.02, {m: math.nan for m in run_measures.MEASURES["piston"]}, math.nan,
                  status="failed: killed")]
     rows = study_report.measure_rows(runs)
     assert [(r["measure"], r["dx"]) for r in rows] == [(m, dx) for m in ("plateau", "front z075", "front z040")
@@ -168,15 +169,15 @@ def test_piston_and_plate_values():
     t = np.linspace(0.0, 0.008, 81)
     p = np.where(t > 0.002, 2.0, 1.0)
     p[-1] = 100.0  # the last sample (t = end) is outside the open window
-    assert study.piston_value(t, p, 0.008) == pytest.approx(2.0)
+    assert run_measures.piston_value(t, p, 0.008) == pytest.approx(2.0)
     # a plate probe: contact at 1 ms, a 10 bar pulse, then a later 50 bar echo after 2 depth / c0
     c0, depth = 350.0, 1.0
     t = np.linspace(0.0, 0.02, 2001)
     p = np.where(t >= 0.001, 2e5, 0.0)
     p[np.argmin(abs(t - 0.002))] = 10e5
     p[t > 0.001 + 2 * depth / c0 + 1e-4] = 50e5
-    assert study.plate_value(t, p, 1000.0, c0, 4.0, depth) == pytest.approx(10e5)
-    assert math.isnan(study.plate_value(t, np.zeros_like(t), 1000.0, c0, 4.0, depth))
+    assert run_measures.plate_value(t, p, 1000.0, c0, 4.0, depth) == pytest.approx(10e5)
+    assert math.isnan(run_measures.plate_value(t, np.zeros_like(t), 1000.0, c0, 4.0, depth))
 
 
 def test_front_peak_is_the_front_not_the_floors_echo():
@@ -186,9 +187,9 @@ def test_front_peak_is_the_front_not_the_floors_echo():
     p = np.where(t >= 0.006, theory, 0.0)
     p[np.argmin(abs(t - 0.0062))] = 1.3 * theory
     p[t >= 0.006 + 2 * height / c0 + 1e-4] = 2 * theory
-    assert study.front_peak(t, p, theory, c0, height) == pytest.approx(1.3 * theory)
+    assert run_measures.front_peak(t, p, theory, c0, height) == pytest.approx(1.3 * theory)
     with pytest.raises(ValueError, match="never reaches"):
-        study.front_peak(t, np.zeros_like(t), theory, c0, height)
+        run_measures.front_peak(t, np.zeros_like(t), theory, c0, height)
 
 
 def test_plate_reference_is_the_experiments_p2_peak():

@@ -291,13 +291,18 @@ def read_run(path: str | Path) -> RunFile:
                        frame_keys=sorted(f["frames"]) if "frames" in f else [])
 
 
-def same_scene_values(recorded: dict, scene) -> bool:
-    """Do a run file's scene values (RunFile.scene_values) agree with `scene`'s resolved values
-    ("section.key"): what a preset or a default set, not only the text? Keys the file lacks
-    were added since it was written and are not compared (a new key's default keeps the old
-    behaviour)."""
+def differing_scene_values(recorded: dict, scene) -> list[str]:
+    """The keys ("section.key") whose value in a run file's scene values (RunFile.scene_values)
+    is not `scene`'s resolved value: what a preset or a default set, not only the text. Keys the
+    file lacks were added since it was written and are not compared (a new key's default keeps
+    the old behaviour); where it was loaded from ("source") is not a value."""
     values = {k: _plain(_attr(v)) for k, v in scene.flat().items()}
-    return all(values.get(k) == v for k, v in recorded.items() if k != "source")
+    return [k for k, v in recorded.items() if k != "source" and values.get(k) != v]
+
+
+def same_scene_values(recorded: dict, scene) -> bool:
+    """Do a run file's scene values agree with `scene`'s resolved values (differing_scene_values)?"""
+    return not differing_scene_values(recorded, scene)
 
 
 def _plain(v):

@@ -1,9 +1,10 @@
-"""The one case type of the study commands: a scene, the overrides on it, and its name.
+"""The one case type of the study commands, and the one way of running a set of them.
 
 Every study runs cases: the sweep a plate speed x aeration matrix (sweep.Case) or a grid of
 scene keys (sweep.GridCase), the study a set of spacings and smoothing ratios
-(study.CaseSpec), the hard cases a list of fixed scene variants (hard_cases.HardCase). Each of
-those is a `Case`: it keeps its own parameters and says how they make
+(study.CaseSpec), the hard cases a list of fixed scene variants (hard_cases.HardCase),
+validate the runs its rows read (validate_checks.SceneRun). Each of those is a `Case`: it
+keeps its own parameters and says how they make
 
 - `scene`: a shipped scene's name or a .toml path (config.catalogue.resolve);
 - `overrides()`: KEY=VALUE strings as `taichi-sph run --set` takes them, in order (a later
@@ -13,24 +14,40 @@ those is a `Case`: it keeps its own parameters and says how they make
 What follows from those three is written here once: the scene file, the validated Scene
 with further overrides, and the stem of the case's files.
 
-And the one way of running a set of cases (on Dask or the local pool, studies/cluster.py):
-run_set runs cluster.Jobs with the progress line, run_calls runs functions of the package
-each in a process of its own and keeps what they return (folder/<name>.json), taking what an
-earlier run kept with the same inputs. The sweep's cases write run files (sweep.py decides
-which to skip or resume and hands run_set the rest); the study's and the hard cases' return
-rows (run_calls).
+A set of cases runs on Dask or the local pool (studies/cluster.py), each case in a process of
+its own, `run_set` giving them the progress line. Two kinds of case are run that way:
+
+- run files (run_files; sweep, validate): each case a `taichi-sph run` into OUT/<stem>.h5. A
+  file that already holds a complete run of the case's scene (file_state: the same text and
+  resolved values, backend and version) is kept, a resumable one is resumed, any other is run
+  again; a case writes OUT/partial/<stem>.h5 and it is moved to OUT/<stem>.h5 only when
+  complete (a failed case's file to OUT/failed/), with its log beside it (<stem>.log);
+- calls (run_calls; study, hard-cases): each case a function of the package whose result is
+  kept in OUT/<name>.json with its inputs, and taken again by a later run with the same inputs.
+
+Unless redo, what an earlier run left complete is taken as it is, so an interrupted set is
+finished by running it again.
 """
 
 from __future__ import annotations
 
+import json
+import os
+import sys
 from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from taichi_sph.config import catalogue
 from taichi_sph.config import scene as scene_mod
+from taichi_sph.errors import OutputError, SceneError
+from taichi_sph.io.hdf5 import differing_scene_values, read_run
 from taichi_sph.studies import cluster
+from taichi_sph.version import __version__
 
-__all__ = ["Case", "run_set", "run_calls"]
+__all__ = ["Case", "CaseResult", "run_set", "run_files", "run_calls", "case_command", "file_state"]
+
+XDMF = (".xdmf",)  # a run's ParaView index, written beside its HDF5 file (io/hdf5.py), moved with it
 
 
 class Case:
@@ -75,6 +92,209 @@ def run_set(label: str, jobs: Sequence[cluster.Job], *, scheduler: str = "local"
         cluster.announce(progress, run, len(jobs))
         return cluster.run_jobs(run.client, jobs, progress, one_case_per_worker=run.one_case_per_worker,
                                 on_result=on_result)
+
+
+# --------------------------------------------------------------------------- run files
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """What became of one case.
+
+    status: 'complete' (ran now), 'skipped' (already complete), 'failed', or 'not run'
+    (the set was interrupted first). file: the case's file under its final name (there only
+    when complete). wall_time is the run loop's time as the file records it (s, None when the
+    file has none); elapsed the subprocess's wall-clock time (s, 0 when skipped). message: for a
+    failed case the exit status and the reason (a blow-up's from its file, else the last line of
+    its error output); otherwise notes such as a rerun of a stale file. step: where a blow-up
+    happened. kept: where the file of a case that did not complete is (failed/<name>.h5, or
+    partial/<name>.h5 to resume). worker, host, kernel_cache: where it ran, and the kernel cache
+    it used.
+    """
+
+    case: Case
+    file: Path
+    status: str
+    wall_time: float | None = None
+    elapsed: float = 0.0
+    returncode: int | None = None
+    message: str = ""
+    log: Path | None = None
+    step: int | None = None
+    kept: Path | None = None
+    worker: str = ""
+    host: str = ""
+    kernel_cache: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.status in ("complete", "skipped")
+
+    def record(self) -> dict:
+        """The case as the set's record (sweep.json) lists it."""
+        out = {k: v for k, v in asdict(self).items() if k != "case"}
+        out = {k: (str(v) if isinstance(v, Path) else v) for k, v in out.items()}
+        return dict(case=self.case.name, overrides=self.case.overrides(), **out)
+
+
+def case_command(case: Case, out: Path, extra_overrides: Sequence[str] = (),
+                 arch: str = "cpu", fp: int | str = 32) -> list[str]:
+    """The `taichi-sph run` command line of one case (the case's overrides first)."""
+    sets = [item for o in (*case.overrides(), *extra_overrides) for item in ("--set", o)]
+    return [sys.executable, "-m", "taichi_sph", "run", str(case.scene), *sets, "--arch", str(arch),
+            "--fp", str(fp), "--out", str(out), "--force", "--quiet"]
+
+
+def file_state(path: Path, scene: scene_mod.Scene | None, arch: str, fp: int | str) -> tuple[str, str]:
+    """('complete' | 'interrupted', '') when `path` holds a complete (or resumable) run of
+    `scene` (the same scene text and resolved values, io.hdf5.differing_scene_values) on this
+    backend by this version; otherwise ('missing' | 'incomplete' | 'stale', why). scene None:
+    the case's scene does not load, so no file is its run."""
+    if not path.exists():
+        return "missing", ""
+    try:
+        f = read_run(path)
+    except (OutputError, OSError, KeyError) as exc:  # not a run file, or one cut short
+        return "incomplete", f"unreadable ({exc})"
+    status = str(f.attrs.get("status", ""))
+    if status not in ("complete", "interrupted"):
+        return "incomplete", f"status {status!r}"
+    if scene is None:
+        return "stale", "rerun: the case's scene does not load"
+    stale = differing_scene_values(f.scene_values, scene)
+    if f.scene_text != scene.text:
+        stale.append("the scene text")
+    backend = (str(f.attrs.get("arch", "")), str(f.attrs.get("fp", "")))
+    if backend != (str(arch), str(fp)):
+        stale.append(f"backend {backend[0]}/fp{backend[1]}")
+    if f.attrs.get("version") != __version__:
+        stale.append(f"version {f.attrs.get('version')}")
+    if stale:
+        return "stale", "rerun: the file differs in " + ", ".join(stale)
+    return status, ""
+
+
+def _file_attrs(path: Path | None) -> dict:
+    try:
+        return read_run(path).attrs if path is not None else {}
+    except (OutputError, OSError, KeyError):
+        return {}
+
+
+def _recorded_wall_time(path: Path | None) -> float | None:
+    value = _file_attrs(path).get("wall_time")
+    return None if value is None else float(value)
+
+
+def _failure(path: Path | None) -> tuple[str, int | None]:
+    """(reason, step) a blown-up run's file records; ('', None) when it records none."""
+    attrs = _file_attrs(path)
+    status, step = str(attrs.get("status", "")), attrs.get("failure_step")
+    reason = status.removeprefix("failed: ") if status.startswith("failed: ") else ""
+    return reason, (None if step is None or not reason else int(step))
+
+
+def _plan(case: Case, out_dir: Path, extra_overrides: Sequence[str], redo: bool, arch: str,
+          fp: int | str) -> CaseResult | tuple[cluster.Job, str]:
+    """A kept case's result, or the job that runs the case and a note for its result.
+    Leaves nothing under the final name that is not a complete run of the case."""
+    final = out_dir / f"{case.stem}.h5"
+    partial = cluster.partial_path(final)
+    try:
+        scene = case.load_scene(extra_overrides)
+    except SceneError:  # refused: its run fails and says why
+        scene = None
+    state, why = file_state(final, scene, arch, fp)
+    if state == "complete" and not redo:
+        return CaseResult(case, final, "skipped", wall_time=_recorded_wall_time(final), message="already complete")
+    if state == "interrupted":
+        # an interrupted file under the final name, from a sweep before files were moved when complete
+        cluster.move(final, partial, XDMF)
+    elif state in ("stale", "incomplete"):
+        final.unlink()
+    if not redo and file_state(partial, scene, arch, fp)[0] == "interrupted":
+        # The file holds a checkpoint of this very case: continue it rather than start over.
+        argv = ("-m", "taichi_sph", "run", "--resume", str(partial), "--quiet")
+        note = "resumed from its checkpoint"
+    else:
+        argv = tuple(case_command(case, partial, extra_overrides, arch, fp)[1:])
+        note = why if state == "stale" else ""
+    return cluster.Job(case.stem, argv, str(out_dir / f"{case.stem}.log"), str(final), XDMF, cpu=arch == "cpu"), note
+
+
+def _case_result(case: Case, job: cluster.Job, result: cluster.JobResult, note: str) -> CaseResult:
+    final = Path(job.final)
+    where = dict(worker=result.worker, host=result.host, kernel_cache=result.kernel_cache)
+    if result.ok:
+        return CaseResult(case, final, "complete", wall_time=_recorded_wall_time(final), elapsed=result.elapsed,
+                          returncode=0, message=note, log=Path(job.log), **where)
+    kept = Path(result.file) if result.file else None
+    reason, step = _failure(kept)
+    message = result.message
+    if reason:  # a blow-up: the file's reason, not the line that points at the file
+        message = f"{cluster.exit_description(result.returncode)}: {reason}"
+    if result.status == "interrupted":
+        message += " (resumable: run the sweep again)"
+    return CaseResult(case, final, "failed", wall_time=_recorded_wall_time(kept), elapsed=result.elapsed,
+                      returncode=result.returncode, message=message,
+                      log=Path(job.log) if Path(job.log).exists() else None, step=step, kept=kept, **where)
+
+
+def _write_record(path: Path, results: Sequence[CaseResult | None]) -> None:
+    partial = path.with_name(path.name + ".tmp")
+    partial.write_text(json.dumps([r.record() for r in results if r is not None], indent=1, default=float) + "\n")
+    os.replace(partial, path)
+
+
+def run_files(out_dir: str | Path, case_list: Sequence[Case], *, extra_overrides: Sequence[str] = (),
+              redo: bool = False, arch: str = "cpu", fp: int | str = 32, scheduler: str = "local",
+              jobs: int | None = None, default_jobs: int | None = None, cluster_config: str | Path | None = None,
+              on_result: Callable[[CaseResult], None] | None = None, label: str = "sweep",
+              record: str | None = None) -> list[CaseResult]:
+    """Run `case_list` into out_dir as run files (see the module) on `scheduler`, `jobs` at a
+    time (default: default_jobs, else the CPUs here; never more than the cases to run); one
+    CaseResult per case, in order. on_result is called in this thread as each case ends (kept
+    ones first). A failed case does not stop the others; the progress goes to stderr;
+    out_dir/`record` (if given) lists every case's result, rewritten as each ends.
+    """
+    if jobs is not None and jobs < 1:
+        raise ValueError(f"jobs = {jobs}: expected at least 1")
+    cluster.scheduler_kind(scheduler)  # a bad --scheduler before any file is touched
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    names = [c.stem for c in case_list]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"two cases are named {twice[0]}: their files would overwrite each other")
+    results: list[CaseResult | None] = [None] * len(case_list)
+
+    def done(k: int, result: CaseResult) -> None:
+        results[k] = result
+        if record is not None:
+            _write_record(out_dir / record, results)
+        if on_result is not None:
+            on_result(result)
+
+    todo: list[tuple[int, cluster.Job, str]] = []
+    for k, case in enumerate(case_list):
+        planned = _plan(case, out_dir, extra_overrides, redo, arch, fp)
+        if isinstance(planned, CaseResult):
+            done(k, planned)
+        else:
+            todo.append((k, *planned))
+    if record is not None:
+        _write_record(out_dir / record, results)
+
+    def ended(i: int, outcome: cluster.JobResult) -> None:
+        k, job, note = todo[i]
+        done(k, _case_result(case_list[k], job, outcome, note))
+
+    run_set(label, [job for _, job, _ in todo], scheduler=scheduler, workers=jobs,
+            default_workers=default_jobs or os.cpu_count() or 1, cluster_config=cluster_config, on_result=ended)
+    return results
+
+
+# --------------------------------------------------------------------------- calls
 
 
 def run_calls(label: str, calls: Sequence[tuple[str, str, dict]], folder: Path, *, redo: bool = False,

@@ -282,13 +282,13 @@ def markdown(outcomes: list[Outcome]) -> str:
 CASES_DIR = "cases"  # DIR/cases: each case's outcome (JSON) and log
 
 
-def case_outcome(name: str, dx: float | None, arch: str, keep_awake: str) -> dict:
+def case_outcome(name: str, dx: float | None, arch: str, keep_awake: str, fp: int = 32) -> dict:
     """One case in this process (the process of its cluster.call_job): the backend, then its run."""
-    awake.start_backend(arch, 32, keep_awake)
+    awake.start_backend(arch, fp, keep_awake)
     return CASES[name].run(dx).__dict__
 
 
-def _did_not_run(name: str, dx: float | None, message: str) -> Outcome:
+def did_not_run(name: str, dx: float | None, message: str) -> Outcome:
     case = CASES[name]
     status = f"failed: {message}"
     return Outcome(name, case.overrides(), case.load(dx).resolution.dx, status, 0, 0.0, summary=status)
@@ -312,7 +312,7 @@ def run_cases(names: list[str], dx: float | None, out: Path, *, arch: str = "cpu
     calls = [(name, "taichi_sph.studies.hard_cases:case_outcome", dict(name=name, dx=dx, arch=arch,
                                                                        keep_awake=keep_awake)) for name in names]
     cases.run_calls("hard-cases", calls, out / CASES_DIR, redo=redo, cpu=arch == "cpu",
-                    failed=lambda k, message: _did_not_run(names[k], dx, message).__dict__, on_row=add,
+                    failed=lambda k, message: did_not_run(names[k], dx, message).__dict__, on_row=add,
                     scheduler=scheduler, workers=jobs, cluster_config=cluster_config)
     return outcomes
 

@@ -47,11 +47,20 @@ import numpy as np
 
 from taichi_sph.analysis import series
 from taichi_sph.analysis.reference_tables import load_reference
+from taichi_sph.analysis.run_measures import (
+    FRONT_ARRIVAL,
+    MEASURES,
+    PISTON_FROM,
+    PISTON_FRONT_PROBES,
+    PISTON_PROBE,
+    PLATE_PROBE,
+    measure,
+)
 from taichi_sph.config.scene import PRESETS
 from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
 from taichi_sph.platform import awake, backend
 from taichi_sph.studies import cases, cluster
-from taichi_sph.studies.study_report import MEASURES, PEAK, measure_rows, write_outputs
+from taichi_sph.studies.study_report import measure_rows, write_outputs
 from taichi_sph.units import PA_PER_BAR
 
 CASES = ("piston", "plate")
@@ -59,62 +68,7 @@ CASES_DIR = "cases"  # OUT_DIR/cases: a JSON row and a log per run
 SCENES = {"piston": "piston2d", "plate": "plate2d"}
 PLATE_VELOCITY = 4.0  # m/s
 PLATE_END = 0.002  # s: the impact, before the floor's echo and the cavitation
-PLATE_PROBE = "P2"
 PLATE_EXPERIMENT_BAR = 16.98  # FROTH P2 peak at V = 4 m/s, pure water (seed Table 1)
-PISTON_PROBE = "plate"
-PISTON_FRONT_PROBES = ("z075", "z040")  # fixed probes 0.25 m and 0.6 m below the surface
-PISTON_FROM = 0.25  # the plateau is averaged over [PISTON_FROM * end, end]
-FRONT_ARRIVAL = 0.5  # the front has reached a fixed probe when it reads this fraction of theory
-
-
-def piston_value(t: np.ndarray, p: np.ndarray, end: float) -> float:
-    """Mean of the plate probe's samples with PISTON_FROM * end < t < end (as tests/test_physics)."""
-    window = (t > PISTON_FROM * end) & (t < end)
-    return float(np.mean(p[window])) if window.any() else math.nan
-
-
-def front_peak(t: np.ndarray, p: np.ndarray, theory: float, c0: float, height: float) -> float:
-    """Largest sample of a fixed probe `height` above the floor while the piston's front passes:
-    from its arrival (p first reaches FRONT_ARRIVAL * theory) until the floor's echo can be
-    back, 2 height / c0 later. ValueError when the front never reaches the probe."""
-    arrival = series.contact_time(t, p, FRONT_ARRIVAL * theory)
-    window = (t >= arrival) & (t <= arrival + 2.0 * height / c0)
-    return float(np.max(p[window], initial=np.interp(arrival, t, p)))
-
-
-def plate_value(t: np.ndarray, p: np.ndarray, rho0: float, c0: float, v: float, depth: float) -> float:
-    """Largest sample inside series.impact_window; NaN when the probe sees no contact."""
-    if len(t) < 2:
-        return math.nan
-    mask = series.impact_window(t, p, rho0, c0, v, depth)
-    return float(np.max(p[mask])) if mask.any() else math.nan
-
-
-def measure(case: str, t: np.ndarray, probes: dict[str, np.ndarray], s) -> tuple[dict, dict]:
-    """The case's MEASURES from its probe series: ({measure: value (Pa)}, {measure: why it is
-    NaN}) for the Scene `s` that made them."""
-    rho0, c0, v = s.fluid.rho0, s.c0, s.plate.velocity
-    theory = series.acoustic_theory(rho0, c0, v)
-    values, problems = {}, {}
-
-    def take(name, compute):
-        try:
-            values[name] = float(compute())
-        except ValueError as exc:
-            values[name], problems[name] = math.nan, str(exc)
-
-    if case == "piston":
-        heights = {pr.name: float(pr.position[-1]) for pr in s.probes}
-        take("plateau", lambda: piston_value(t, probes[PISTON_PROBE], s.time.end))
-        for name in PISTON_FRONT_PROBES:
-            take(f"front {name}", lambda name=name: front_peak(t, probes[name], theory, c0, heights[name]))
-    else:
-        p = probes[PLATE_PROBE]
-        take("acoustic mean", lambda: series.acoustic_check(t, p, rho0, c0, v, s.plate.width / 2).mean)
-        take(PEAK, lambda: plate_value(t, p, rho0, c0, v, s.tank.water_depth))
-    return values, problems
-
-
 def plate_reference_pa() -> tuple[float, str]:
     """The experiment's P2 peak at V = 4 m/s, pure water (Pa), and where it came from."""
     try:

@@ -18,13 +18,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from taichi_sph.analysis import series
+from taichi_sph.analysis.run_measures import MEASURES, PEAK
 from taichi_sph.analysis.tables import markdown_table
 from taichi_sph.units import PA_PER_BAR
 
-# Each case's measures; the P2 peak's reference is its Richardson extrapolation, every other's
-# the acoustic theory. Only the P2 peak has an experiment to give the model's error against.
-PEAK = "P2 peak"
-MEASURES = {"piston": ("plateau", "front z075", "front z040"), "plate": ("acoustic mean", PEAK)}
 EXTRAPOLATED = {("plate", PEAK)}
 
 

@@ -11,16 +11,14 @@ the scene; each case writes <out_dir>/<scene>_<KEY>=<VALUE>_....h5, e.g.
 plate2d_plate.velocity=4_fluid.c0=350.h5. `--set` overrides apply to every case, of the matrix
 or of a grid.
 
-Each case is one `python -m taichi_sph run` subprocess on a Dask worker (cluster.py: a local
-cluster by default, or a running scheduler, or SLURM / PBS jobs): a case that blows up or is
-refused cannot take the others down, and each gets its own Taichi runtime. A case writes
-<out_dir>/partial/<name>.h5 and it is moved to <out_dir>/<name>.h5 only when complete (a failed
-case's file to <out_dir>/failed/); a log of its output sits beside it (<name>.log), and
-<out_dir>/sweep.json records every case's status (for a failure: the exit status, the reason
-and, for a blow-up, the step). A case whose file is already complete, with the same overrides,
-is skipped and one that was interrupted is resumed, so an interrupted sweep is finished by
-running it again. The client reads and moves the files in out_dir, so on a cluster out_dir must
-be on a file system the client and the workers share.
+Each case is one `taichi-sph run` in a process of its own, on a Dask worker or in the local
+pool (cases.run_files, cluster.py): a case that blows up or is refused cannot take the others
+down. The files: <out_dir>/<name>.h5 once complete, its log beside it (<name>.log), and
+<out_dir>/sweep.json, every case's status (for a failure: the exit status, the reason and, for a
+blow-up, the step). A case whose file is already a complete run of its scene is skipped and one
+that was interrupted is resumed, so an interrupted sweep is finished by running it again. The
+client reads and moves the files in out_dir, so on a cluster out_dir must be on a file system
+the client and the workers share.
 
     results = run_matrix("runs/matrix", jobs=2, extra_overrides=["resolution.dx=0.02"])
     results = run_grid("runs/grid", ["plate.velocity=4,5", "fluid.c0=350,1480"])
@@ -29,16 +27,12 @@ be on a file system the client and the workers share.
 from __future__ import annotations
 
 import itertools
-import json
 import math
-import os
 import re
 import sys
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
-
-import h5py
 
 from taichi_sph.analysis.reference_tables import load_reference, same_aeration
 from taichi_sph.config import catalogue
@@ -54,12 +48,8 @@ __all__ = [
     "DEFAULT_SCENE",
     "Case",
     "GridCase",
-    "CaseResult",
     "matrix_cases",
     "grid_cases",
-    "case_command",
-    "run_case",
-    "run_cases",
     "run_matrix",
     "run_grid",
     "add_parser",
@@ -72,7 +62,6 @@ DEFAULT_SCENE = catalogue.scene_dir() / "plate2d.toml"
 # The keys the matrix sets itself: an extra override of one of them would make the file name lie.
 MATRIX_KEYS = ("plate.velocity", "fluid.aeration", "fluid.c0")
 RECORD = "sweep.json"  # every case's status, in out_dir
-XDMF = (".xdmf",)  # the run's ParaView index, written beside its HDF5 file (io/hdf5.py), moved with it
 
 
 @dataclass(frozen=True)
@@ -109,46 +98,6 @@ class GridCase(cases.Case):
 
     def overrides(self) -> list[str]:
         return [f"{key}={value}" for key, value in self.values]
-
-
-@dataclass(frozen=True)
-class CaseResult:
-    """What became of one case.
-
-    status: 'complete' (ran now), 'skipped' (already complete), 'failed', or 'not run'
-    (the sweep was interrupted first). file: the case's file under its final name (there only
-    when complete). wall_time is the run loop's time as the file records it (s, None when the
-    file has none); elapsed the subprocess's wall-clock time (s, 0 when skipped). message: for a
-    failed case the exit status and the reason (a blow-up's from its file, else the last line of
-    its error output); otherwise notes such as a rerun of a stale file. step: where a blow-up
-    happened. kept: where the file of a case that did not complete is (failed/<name>.h5, or
-    partial/<name>.h5 to resume). worker, host, kernel_cache: where it ran, and the kernel cache
-    it used.
-    """
-
-    case: cases.Case
-    file: Path
-    status: str
-    wall_time: float | None = None
-    elapsed: float = 0.0
-    returncode: int | None = None
-    message: str = ""
-    log: Path | None = None
-    step: int | None = None
-    kept: Path | None = None
-    worker: str = ""
-    host: str = ""
-    kernel_cache: str = ""
-
-    @property
-    def ok(self) -> bool:
-        return self.status in ("complete", "skipped")
-
-    def record(self) -> dict:
-        """The case as sweep.json lists it."""
-        out = {k: v for k, v in asdict(self).items() if k != "case"}
-        out = {k: (str(v) if isinstance(v, Path) else v) for k, v in out.items()}
-        return dict(case=self.case.name, overrides=self.case.overrides(), **out)
 
 
 def _number(value: float) -> str:
@@ -249,14 +198,6 @@ def grid_cases(grid: Sequence[str], scene: str | Path = DEFAULT_SCENE) -> list[G
             for point in itertools.product(*(values for _, values in axes))]
 
 
-def case_command(case: cases.Case, out: Path, extra_overrides: Sequence[str] = (),
-                 arch: str = "cpu", fp: int | str = 32) -> list[str]:
-    """The `taichi-sph run` command line of one case (the case's overrides first)."""
-    sets = [item for o in (*case.overrides(), *extra_overrides) for item in ("--set", o)]
-    return [sys.executable, "-m", "taichi_sph", "run", str(case.scene), *sets, "--arch", str(arch),
-            "--fp", str(fp), "--out", str(out), "--force", "--quiet"]
-
-
 def _own_keys(case: cases.Case) -> list[str]:
     return [o.split("=", 1)[0].strip() for o in case.overrides()]
 
@@ -270,224 +211,38 @@ def _check_extra(extra_overrides: Sequence[str], own_keys: Sequence[str] = MATRI
             raise SceneError(f"--set {item}: the sweep sets {section}.{key} itself ({use})")
 
 
-# --------------------------------------------------------------------------- skipping
-
-
-def _same_value(recorded, wanted) -> bool:
-    if isinstance(wanted, bool) or isinstance(recorded, bool):
-        return recorded == wanted
-    if isinstance(wanted, (int, float)) and isinstance(recorded, (int, float)):
-        return math.isclose(float(recorded), float(wanted), rel_tol=1e-9, abs_tol=1e-12)
-    if isinstance(wanted, (list, tuple)) and isinstance(recorded, (list, tuple)):
-        return len(wanted) == len(recorded) and all(map(_same_value, recorded, wanted))
-    return str(recorded) == str(wanted)
-
-
-def _stale_keys(scene_values: Mapping, overrides: Sequence[str]) -> list[str]:
-    """The overridden keys whose value in the file is not the value asked for."""
-    stale = []
-    for item in overrides:
-        section, key, wanted = parse_override(item)
-        name = f"{section}.{key}"
-        if name not in scene_values or not _same_value(scene_values[name], wanted):
-            stale.append(name)
-    return stale
-
-
-def _existing_state(path: Path, overrides: Sequence[str], arch: str, fp: int | str) -> tuple[str, str]:
-    """('complete' | 'interrupted', '') when the file is a complete (or resumable) run of
-    these overrides on this backend; otherwise ('missing' | 'incomplete' | 'stale', why)."""
-    if not path.exists():
-        return "missing", ""
-    try:
-        with h5py.File(path, "r") as f:
-            status = f.attrs.get("status", "")
-            status = status.decode() if isinstance(status, bytes) else str(status)
-            scene_values = dict(f["scene"].attrs) if "scene" in f else {}
-            backend = (str(f.attrs.get("arch", "")), str(f.attrs.get("fp", "")))
-    except OSError as exc:
-        return "incomplete", f"unreadable ({exc})"
-    if status not in ("complete", "interrupted"):
-        return "incomplete", f"status {status!r}"
-    scene_values = {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in scene_values.items()}
-    stale = _stale_keys(scene_values, overrides)
-    if backend != (str(arch), str(fp)):
-        stale.append(f"backend {backend[0]}/fp{backend[1]}")
-    if stale:
-        return "stale", "rerun: the file differs in " + ", ".join(stale)
-    return status, ""
-
-
-def _recorded_wall_time(path: Path) -> float | None:
-    try:
-        with h5py.File(path, "r") as f:
-            value = f.attrs.get("wall_time")
-    except OSError:
-        return None
-    return None if value is None else float(value)
-
-
-def _failure(path: Path | None) -> tuple[str, int | None]:
-    """(reason, step) a blown-up run's file records; ('', None) when it records none."""
-    if path is None:
-        return "", None
-    try:
-        with h5py.File(path, "r") as f:
-            status, step = str(f.attrs.get("status", "")), f.attrs.get("failure_step")
-    except OSError:
-        return "", None
-    reason = status.removeprefix("failed: ") if status.startswith("failed: ") else ""
-    return reason, (None if step is None or not reason else int(step))
-
-
-# --------------------------------------------------------------------------- running
-
-
-def _plan(case: cases.Case, out_dir: Path, extra_overrides: Sequence[str], redo: bool, arch: str,
-          fp: int | str) -> CaseResult | tuple[cluster.Job, str]:
-    """A skipped case's result, or the job that runs the case and a note for its result.
-    Leaves nothing under the final name that is not a complete run of these overrides."""
-    final = out_dir / f"{case.stem}.h5"
-    partial = cluster.partial_path(final)
-    log = out_dir / f"{case.stem}.log"
-    overrides = [*case.overrides(), *extra_overrides]
-    state, why = _existing_state(final, overrides, arch, fp)
-    if state == "complete" and not redo:
-        return CaseResult(case, final, "skipped", wall_time=_recorded_wall_time(final), message="already complete")
-    if state == "interrupted":
-        # an interrupted file under the final name, from a sweep before files were moved when complete
-        cluster.move(final, partial, XDMF)
-    elif state in ("stale", "incomplete"):
-        final.unlink()
-    resume = not redo and _existing_state(partial, overrides, arch, fp)[0] == "interrupted"
-    if resume:
-        # The file holds a checkpoint of this very case: continue it rather than start over.
-        argv = ("-m", "taichi_sph", "run", "--resume", str(partial), "--quiet")
-        note = "resumed from its checkpoint"
-    else:
-        argv = tuple(case_command(case, partial, extra_overrides, arch, fp)[1:])
-        note = why if state == "stale" else ""
-    return cluster.Job(case.stem, argv, str(log), str(final), XDMF, cpu=arch == "cpu"), note
-
-
-def _case_result(case: cases.Case, job: cluster.Job, result: cluster.JobResult, note: str) -> CaseResult:
-    final = Path(job.final)
-    where = dict(worker=result.worker, host=result.host, kernel_cache=result.kernel_cache)
-    if result.ok:
-        return CaseResult(case, final, "complete", wall_time=_recorded_wall_time(final), elapsed=result.elapsed,
-                          returncode=0, message=note, log=Path(job.log), **where)
-    kept = Path(result.file) if result.file else None
-    reason, step = _failure(kept)
-    message = result.message
-    if reason:  # a blow-up: the file's reason, not the line that points at the file
-        message = f"{cluster.exit_description(result.returncode)}: {reason}"
-    if result.status == "interrupted":
-        message += " (resumable: run the sweep again)"
-    return CaseResult(case, final, "failed", wall_time=_recorded_wall_time(kept) if kept else None,
-                      elapsed=result.elapsed, returncode=result.returncode, message=message,
-                      log=Path(job.log) if Path(job.log).exists() else None, step=step, kept=kept, **where)
-
-
-def _write_record(out_dir: Path, results: Sequence[CaseResult | None]) -> None:
-    path = out_dir / RECORD
-    partial = path.with_name(path.name + ".tmp")
-    partial.write_text(json.dumps([r.record() for r in results if r is not None], indent=1, default=float) + "\n")
-    os.replace(partial, path)
-
-
-def run_case(case: cases.Case, out_dir: Path, *, extra_overrides: Sequence[str] = (),
-             redo: bool = False, arch: str = "cpu", fp: int | str = 32) -> CaseResult:
-    """Run one case in a subprocess of this process, with all this machine's cores (or skip it
-    if its file is complete and current); never raises for a failed run."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    planned = _plan(case, out_dir, extra_overrides, redo, arch, fp)
-    if isinstance(planned, CaseResult):
-        return planned
-    job, note = planned
-    return _case_result(case, job, cluster.run_job(job), note)
-
-
-def run_cases(out_dir: str | Path, case_list: Sequence[cases.Case], *, extra_overrides: Sequence[str] = (),
-              redo: bool = False, arch: str = "cpu", fp: int | str = 32, scheduler: str = "local",
-              jobs: int | None = None, cluster_config: str | Path | None = None,
-              on_result: Callable[[CaseResult], None] | None = None, label: str = "sweep") -> list[CaseResult]:
-    """Run `case_list` into out_dir on `scheduler` (cluster.session: 'local', an address,
-    'slurm' or 'pbs' with cluster_config); return one CaseResult per case, in order.
-
-    jobs: cases at once (local: default the CPUs here, never more than the cases to run).
-    on_result is called in this thread as each case ends (skipped ones first). A failed case
-    does not stop the others; the progress goes to stderr; out_dir/sweep.json is rewritten as
-    each case ends.
-    """
-    if jobs is not None and jobs < 1:
-        raise ValueError(f"jobs = {jobs}: expected at least 1")
-    cluster.scheduler_kind(scheduler)  # a bad --scheduler before any file is touched
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    names = [c.stem for c in case_list]
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise ValueError(f"two cases are named {twice[0]}: their files would overwrite each other")
-    results: list[CaseResult | None] = [None] * len(case_list)
-    todo: list[tuple[int, cluster.Job, str]] = []
-    for k, case in enumerate(case_list):
-        planned = _plan(case, out_dir, extra_overrides, redo, arch, fp)
-        if isinstance(planned, CaseResult):
-            results[k] = planned
-            if on_result is not None:
-                on_result(planned)
-        else:
-            todo.append((k, *planned))
-    _write_record(out_dir, results)
-
-    def ended(i: int, outcome: cluster.JobResult) -> None:
-        k, job, note = todo[i]
-        results[k] = _case_result(case_list[k], job, outcome, note)
-        _write_record(out_dir, results)
-        if on_result is not None:
-            on_result(results[k])
-
-    cases.run_set(label, [job for _, job, _ in todo], scheduler=scheduler, workers=jobs,
-                  default_workers=os.cpu_count() or 1, cluster_config=cluster_config, on_result=ended)
-    return results
-
-
-def _check_scene(scene: str | Path) -> Path:
-    """The scene file: a .toml path, or a shipped scene's name (plate3d), as `run` takes it."""
-    return catalogue.resolve(scene)
-
-
 def run_matrix(out_dir: str | Path, velocities: Iterable[float] = SEED_VELOCITIES,
                aerations: Iterable[float] = SEED_AERATIONS, jobs: int | None = None, redo: bool = False,
                extra_overrides: Sequence[str] = (), arch: str = "cpu", fp: int | str = 32, *,
                scene: str | Path = DEFAULT_SCENE, sound_speeds: Mapping[float, float] | None = None,
-               on_result: Callable[[CaseResult], None] | None = None, scheduler: str = "local",
-               cluster_config: str | Path | None = None) -> list[CaseResult]:
-    """Run every velocity x aeration case of `scene` into out_dir (run_cases); one CaseResult
+               on_result: Callable[[cases.CaseResult], None] | None = None, scheduler: str = "local",
+               cluster_config: str | Path | None = None) -> list[cases.CaseResult]:
+    """Run every velocity x aeration case of `scene` into out_dir (cases.run_files); one CaseResult
     per case, in matrix order. sound_speeds maps aeration fraction -> c0 (default: the seed's,
     from the reference table). Raises ValueError / SceneError for a bad matrix or override."""
     extra_overrides = list(extra_overrides)
     _check_extra(extra_overrides)
-    matrix = matrix_cases(velocities, aerations, sound_speeds, _check_scene(scene))
-    return run_cases(out_dir, matrix, extra_overrides=extra_overrides, redo=redo, arch=arch, fp=fp,
-                     scheduler=scheduler, jobs=jobs, cluster_config=cluster_config, on_result=on_result)
+    matrix = matrix_cases(velocities, aerations, sound_speeds, catalogue.resolve(scene))
+    return cases.run_files(out_dir, matrix, extra_overrides=extra_overrides, redo=redo, arch=arch, fp=fp,
+                           scheduler=scheduler, jobs=jobs, cluster_config=cluster_config, on_result=on_result,
+                           record=RECORD)
 
 
 def run_grid(out_dir: str | Path, grid: Sequence[str], jobs: int | None = None, redo: bool = False,
              extra_overrides: Sequence[str] = (), arch: str = "cpu", fp: int | str = 32, *,
-             scene: str | Path = DEFAULT_SCENE, on_result: Callable[[CaseResult], None] | None = None,
-             scheduler: str = "local", cluster_config: str | Path | None = None) -> list[CaseResult]:
+             scene: str | Path = DEFAULT_SCENE, on_result: Callable[[cases.CaseResult], None] | None = None,
+             scheduler: str = "local", cluster_config: str | Path | None = None) -> list[cases.CaseResult]:
     """Run the cartesian product of `grid` ('KEY=V1,V2,...' strings) on `scene` into out_dir
-    (run_cases). Every case's scene is loaded first, so a bad key or value is refused (SceneError
+    (cases.run_files). Every case's scene is loaded first, so a bad key or value is refused (SceneError
     naming it) before anything runs."""
     extra_overrides = list(extra_overrides)
-    points = grid_cases(grid, _check_scene(scene))
+    points = grid_cases(grid, catalogue.resolve(scene))
     _check_extra(extra_overrides, _own_keys(points[0]), "it is a --grid key")
     for case in points:
         case.load_scene(extra_overrides)
-    return run_cases(out_dir, points, extra_overrides=extra_overrides, redo=redo, arch=arch, fp=fp,
-                     scheduler=scheduler, jobs=jobs, cluster_config=cluster_config, on_result=on_result)
+    return cases.run_files(out_dir, points, extra_overrides=extra_overrides, redo=redo, arch=arch, fp=fp,
+                           scheduler=scheduler, jobs=jobs, cluster_config=cluster_config, on_result=on_result,
+                           record=RECORD)
 
 
 # --------------------------------------------------------------------------- command line
@@ -525,7 +280,7 @@ def add_parser(subparsers) -> None:
     q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
 
 
-def _result_line(result: CaseResult) -> str:
+def _result_line(result: cases.CaseResult) -> str:
     wall = "" if result.wall_time is None else f", run loop {result.wall_time:.1f} s"
     took = f" in {result.elapsed:.1f} s" if result.elapsed else ""
     note = f": {result.message}" if result.message else ""

@@ -2,12 +2,12 @@
 
 Each check is one row: what is measured, its goal, the value, met or missed, and the wall time
 of the runs it reads. The checks are a registry, CHECKS; each entry says which runs it reads
-(`cases`), how a value comes out of them (`measure`) and its goal (a row's types are
-studies/validate_types.py's, re-exported here). The built-in rows and their measures, built
-from the existing analysis, are in studies/validate_checks.py. Adding a row is one call:
+(`cases`), how a value comes out of them (`measure`) and its goal (a row's types and the
+built-in rows are studies/validate_checks.py's, the types re-exported here; the measures,
+over the existing analysis, analysis/run_measures.py's). Adding a row is one call:
 
+    from taichi_sph.analysis.run_measures import study_measure
     from taichi_sph.studies.validate import Check, SceneRun, Within, register
-    from taichi_sph.studies.validate_checks import study_measure
 
     register(Check(
         name="piston plateau / theory (accurate, dx = 0.02)",   # the row's label; unique within its level
@@ -18,10 +18,13 @@ from the existing analysis, are in studies/validate_checks.py. Adding a row is o
         claim="docs/accuracy.md, goals for the accurate preset",
     ))
 
-Runs are shared: two checks naming the same scene and overrides read one run. A SceneRun
-goes through the engine of `taichi-sph run` (io.runner.execute) to an HDF5 file and gives the
-measure a RunResult; a HardCaseRun runs a case of studies.hard_cases and gives its Outcome. A
-measure that raises ValueError, or a run that blows up, makes its row missed with the reason.
+Runs are shared: two checks naming the same scene and overrides read one run. The runs are
+made one at a time as the studies make theirs (studies/cases.py), each in a process of its own:
+a SceneRun is a `taichi-sph run` to an HDF5 file (cases.run_files; a file in --runs DIR that is
+a complete run of the same scene, backend and version is read instead) and gives the measure a
+RunResult; a HardCaseRun runs a case of studies.hard_cases (cases.run_calls) and gives its
+Outcome. Each row is judged as soon as its runs are made. A measure that raises ValueError, or
+a run that blows up, makes its row missed with the reason.
 
 `--level quick` runs the coarse rows (a few minutes; CI runs it, tests/test_validate.py);
 `--level full` the rows at the docs' resolutions, from which the docs' tables come
@@ -41,26 +44,25 @@ import subprocess
 import sys
 import tempfile
 import time as clock
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from taichi_sph.analysis.run_measures import RunResult
 from taichi_sph.analysis.tables import markdown_table
-from taichi_sph.config import scene as scene_mod
-from taichi_sph.errors import EXIT_INTERRUPTED, OutputError, UsageError
-from taichi_sph.io.hdf5 import read_run, same_scene_values
+from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
+from taichi_sph.io.hdf5 import read_run
 from taichi_sph.platform import awake, backend
-from taichi_sph.studies import hard_cases
-from taichi_sph.studies.validate_types import (  # noqa: F401 (the goals re-exported, for rows added elsewhere)
+from taichi_sph.studies import cases, hard_cases
+from taichi_sph.studies.validate_checks import (  # noqa: F401 (re-exported, for rows added elsewhere)
     AtLeast,
     AtMost,
     Between,
     Check,
     Goal,
     HardCaseRun,
-    RunResult,
     RunSpec,
     SceneRun,
     Within,
@@ -126,64 +128,62 @@ class Row:
 
 @dataclass
 class Runner:
-    """Runs the cases the checks read, each once, into `folder`, on the backend already started."""
+    """The runs the checks read, each made once into `folder` (one case at a time, as the studies
+    run theirs: cases.run_files for a SceneRun, cases.run_calls for a HardCaseRun), and what
+    became of them by run stem: the result, its wall time, or why it failed."""
 
     folder: Path
     arch: str = "cpu"
     fp: int = 32
+    keep_awake: str = "off"
     results: dict[str, Any] = field(default_factory=dict)
     walls: dict[str, float] = field(default_factory=dict)
     failures: dict[str, str] = field(default_factory=dict)
     kept: set[str] = field(default_factory=set)  # runs taken from an earlier validate's files in `folder`
 
+    def done(self, case: RunSpec) -> bool:
+        return case.stem in self.results or case.stem in self.failures
+
     def get(self, case: RunSpec):
-        key = case.stem
-        if key not in self.results and key not in self.failures:
-            start = clock.perf_counter()
-            try:
-                self.results[key] = self._produce(case)
-            except Exception as exc:  # a blow-up or a failed hard case is a result of the row, not a crash
-                from taichi_sph.sph.health import BlowUp
-                if not isinstance(exc, BlowUp):
-                    raise
-                self.failures[key] = str(exc)
-            self.walls[key] = self.results[key].wall_s if key in self.kept else clock.perf_counter() - start
-        if key in self.failures:
-            raise ValueError(f"{key}: {self.failures[key]}")
-        return self.results[key]
+        """The run's result (a RunResult, or a hard case's Outcome); ValueError naming why it has none."""
+        if case.stem in self.failures:
+            raise ValueError(f"{case.stem}: {self.failures[case.stem]}")
+        return self.results[case.stem]
 
-    def _produce(self, case: RunSpec):
-        if isinstance(case, HardCaseRun):
-            return hard_cases.CASES[case.case].run(case.dx)
-        from taichi_sph.io.runner import execute
+    def run(self, runs: Sequence[RunSpec], on_done: Callable[[], None]) -> None:
+        """Make every run not made yet; on_done() after each."""
+        scene_runs = [r for r in runs if isinstance(r, SceneRun) and not self.done(r)]
+        hard_runs = [r for r in runs if isinstance(r, HardCaseRun) and not self.done(r)]
 
-        s = case.load_scene()
-        path = self.folder / f"{case.stem}.h5"
-        kept = self._kept(path, s, case)
-        if kept is not None:
-            self.kept.add(case.stem)
-            return kept
-        start = clock.perf_counter()
-        execute(s, path, arch=self.arch, fp=self.fp, force=True, progress=False, overrides=case.overrides())
-        return RunResult(scene=s, file=read_run(path), wall_s=clock.perf_counter() - start)
+        def scene_done(r: cases.CaseResult) -> None:
+            stem, kept = r.case.stem, r.status == "skipped"
+            # a kept file's wall time is its run loop's, as the file records it (no compilation)
+            self.walls[stem] = (math.nan if r.wall_time is None else r.wall_time) if kept else r.elapsed
+            if r.ok:
+                self.results[stem] = RunResult(scene=r.case.load_scene(), file=read_run(r.file),
+                                               wall_s=self.walls[stem])
+            else:
+                self.failures[stem] = r.message
+            if kept:
+                self.kept.add(stem)
+            on_done()
 
-    def _kept(self, path: Path, s: scene_mod.Scene, case: SceneRun) -> RunResult | None:
-        """An earlier validate's complete run file at `path` with the same scene text, overrides,
-        resolved scene values (a preset's keys change with the code, not with the text), backend,
-        precision and package version, or None. Its wall time is the run loop's, as the file
-        records it (compilation not included)."""
-        if not path.is_file():
-            return None
-        try:
-            f = read_run(path)
-        except OutputError:
-            return None
-        a = f.attrs
-        same = (a.get("status") == "complete" and f.scene_text == s.text and a.get("arch") == self.arch
-                and int(a.get("fp", 0)) == self.fp and a.get("version") == __version__
-                and json.loads(a.get("overrides", "[]")) == case.overrides()
-                and same_scene_values(f.scene_values, s))
-        return RunResult(scene=s, file=f, wall_s=float(a.get("wall_time", math.nan))) if same else None
+        def hard_done(k: int, outcome: dict, kept: bool) -> None:
+            stem = hard_runs[k].stem
+            self.results[stem] = hard_cases.Outcome(**outcome)
+            self.walls[stem] = float(outcome["wall_time"])
+            if kept:
+                self.kept.add(stem)
+            on_done()
+
+        cases.run_files(self.folder, scene_runs, arch=self.arch, fp=self.fp, default_jobs=1, label="validate",
+                        on_result=scene_done)
+        calls = [(r.stem, "taichi_sph.studies.hard_cases:case_outcome",
+                  dict(name=r.case, dx=r.dx, arch=self.arch, keep_awake=self.keep_awake, fp=self.fp))
+                 for r in hard_runs]
+        cases.run_calls("validate", calls, self.folder, cpu=self.arch == "cpu", on_row=hard_done,
+                        failed=lambda k, message: hard_cases.did_not_run(hard_runs[k].case, hard_runs[k].dx,
+                                                                         message).__dict__)
 
 
 def evaluate(check: Check, runner: Runner) -> Row:
@@ -390,10 +390,8 @@ def cmd_validate(args) -> int:
     with contextlib.redirect_stdout(sys.stderr), \
             tempfile.TemporaryDirectory(prefix="taichi-sph-validate-") as scratch:
         awake.start_backend(args.arch, int(args.fp), args.keep_awake)
-        from taichi_sph.io.runner import Interrupted  # imports Taichi, started just now
         folder = Path(args.runs) if args.runs else Path(scratch)
-        folder.mkdir(parents=True, exist_ok=True)
-        runner = Runner(folder, args.arch, int(args.fp))
+        runner = Runner(folder, args.arch, int(args.fp), args.keep_awake)
         rows = []
 
         started = stamp(args.level, _command(args))  # the commit and the date the rows started from
@@ -410,19 +408,25 @@ def cmd_validate(args) -> int:
                 (out / "validation.json").write_text(json.dumps(document, indent=1, default=float) + "\n")
             return info, runs
 
-        for c in checks:
-            try:
+        def evaluate_ready() -> None:
+            """The rows whose runs are all made, in order: each printed, and the record rewritten."""
+            while len(rows) < len(checks) and all(runner.done(k) for k in checks[len(rows)].cases):
+                c = checks[len(rows)]
                 rows.append(evaluate(c, runner))
-            except (Interrupted, KeyboardInterrupt):  # the engine's SIGINT / SIGTERM, a Ctrl-C in a hard case
-                print(f"validate: interrupted after {len(rows)} of {len(checks)} rows"
-                      + (f"; {out / 'validation.md'} holds them" if out is not None and rows else ""),
-                      file=sys.stderr)
-                return EXIT_INTERRUPTED
-            r = rows[-1]
-            print(f"validate: {c.name}: {_value(r)} [{c.goal if c.goal is not None else 'recorded'}] {r.result} "
-                  f"({r.wall_s:.1f} s)", file=sys.stderr, flush=True)
-            if out is not None:
-                record(finished=False)
+                r = rows[-1]
+                print(f"validate: {c.name}: {_value(r)} [{c.goal if c.goal is not None else 'recorded'}] "
+                      f"{r.result} ({r.wall_s:.1f} s)", file=sys.stderr, flush=True)
+                if out is not None:
+                    record(finished=False)
+
+        try:
+            evaluate_ready()
+            runner.run(list(dict.fromkeys(k for c in checks for k in c.cases)), on_done=evaluate_ready)
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM while a case ran, or in a measure
+            print(f"validate: interrupted after {len(rows)} of {len(checks)} rows"
+                  + (f"; {out / 'validation.md'} holds them" if out is not None and rows else ""),
+                  file=sys.stderr)
+            return EXIT_INTERRUPTED
         info, runs = record(finished=True)
     document = dict(stamp=info, rows=[r.as_dict() for r in rows], runs=runs)
     if args.docs:

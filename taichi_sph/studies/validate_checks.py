@@ -1,9 +1,12 @@
-"""The built-in checks of `taichi-sph validate` (studies/validate.py): the measures, small
-adapters from a run to the existing analysis (analysis.series and analysis.report,
-studies.study, analysis.matrix, studies.hard_cases), and the rows, listed by
-builtin_checks in the order they run (validate.registry() registers them). A new row is a
+"""What a row of `taichi-sph validate` is made of, and the built-in rows.
+
+A row (Check) names the runs it reads (SceneRun, HardCaseRun), how a value comes out of them
+(a measure: analysis/run_measures.py holds them, over the existing analysis) and its goal
+(Within, AtMost, AtLeast, Between; None: recorded only). builtin_checks lists the built-in
+rows in the order they run (validate.registry() registers them); a new row is a
 `rows.append(Check(...))` in one of the _add_ functions here (validate.py's docstring says what
-a Check holds; the types are studies/validate_types.py's).
+a Check holds). The registry and the runner are studies/validate.py's, the docs' blocks
+studies/validate_docs.py's.
 
 quick: coarse, with the tests' tolerances (a few minutes on two cores); full: the docs'
 resolutions and goals (the 12-case matrix with both presets and S1 at dx = 0.00125 make it
@@ -13,104 +16,121 @@ hours on two cores).
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
 
-from taichi_sph.analysis import dambreak, matrix, series, splash
-from taichi_sph.analysis import report as run_report
+from taichi_sph.analysis import dambreak, matrix
+from taichi_sph.analysis import run_measures as measures
 from taichi_sph.analysis.reference_tables import load_reference, same_aeration
-from taichi_sph.studies import cushion_cases, hard_cases, study, sweep
-from taichi_sph.studies.validate_types import (
-    AtLeast,
-    AtMost,
-    Between,
-    Check,
-    Goal,
-    HardCaseRun,
-    RunResult,
-    SceneRun,
-    Within,
-)
+from taichi_sph.studies import cases, cushion_cases, hard_cases, study, sweep
 from taichi_sph.units import MS_PER_S, PERCENT
 
-# --------------------------------------------------------------------------- measures
-# Small adapters from a run to the existing analysis; each raises ValueError when it cannot say.
+# --------------------------------------------------------------------------- goals
 
 
-def theory(run: RunResult) -> float:
-    """rho0 c0 V (1 + 2V/c0) for the run's scene (series.acoustic_theory)."""
-    s = run.scene
-    return series.acoustic_theory(s.fluid.rho0, s.c0, s.plate.velocity)
+@dataclass(frozen=True)
+class Within:
+    """|value - target| <= tolerance * |target|."""
+
+    target: float
+    tolerance: float
+
+    def met(self, value: float) -> bool:
+        return abs(value - self.target) <= self.tolerance * abs(self.target) * (1 + 1e-12)  # 1.05 is within 5 %
+
+    def __str__(self) -> str:
+        return f"within {self.tolerance * PERCENT:g} % of {self.target:.4g}"
 
 
-def study_measure(case: str, name: str) -> Callable[[RunResult], float]:
-    """The study's measure `name` (study.MEASURES[case]) over theory."""
-    def measure(run: RunResult) -> float:
-        values, problems = study.measure(case, run.file.time, run.file.probes, run.scene)
-        if name in problems:
-            raise ValueError(problems[name])
-        return values[name] / theory(run)
-    return measure
+@dataclass(frozen=True)
+class AtMost:
+    limit: float
+
+    def met(self, value: float) -> bool:
+        return value <= self.limit
+
+    def __str__(self) -> str:
+        return f"at most {self.limit:.4g}"
 
 
-def front_speed_over_c0(run: RunResult) -> float:
-    """The piston's front speed between its fixed probes z075 and z040 (arrival: half the theory
-    pressure, series.contact_time), over c0; as tests/test_physics.py measures it."""
-    s, t = run.scene, run.file.time
-    height = {p.name: float(p.position[-1]) for p in s.probes}
-    arrival = {n: series.contact_time(t, run.probe(n), 0.5 * theory(run)) for n in study.PISTON_FRONT_PROBES}
-    upper, lower = study.PISTON_FRONT_PROBES
-    return (height[upper] - height[lower]) / (arrival[lower] - arrival[upper]) / s.c0
+@dataclass(frozen=True)
+class AtLeast:
+    limit: float
+
+    def met(self, value: float) -> bool:
+        return value >= self.limit
+
+    def __str__(self) -> str:
+        return f"at least {self.limit:.4g}"
 
 
-def acoustic(field_name: str) -> Callable[[RunResult], float]:
-    """A field of `taichi-sph report`'s acoustic check (analysis.report.acoustic_report)."""
-    def measure(run: RunResult) -> float:
-        a = run_report.acoustic_report(run.file)
-        if a is None or "error" in a:
-            raise ValueError(a["error"] if a else "no acoustic check for this run")
-        return float(a[field_name])
-    return measure
+@dataclass(frozen=True)
+class Between:
+    low: float
+    high: float
+
+    def met(self, value: float) -> bool:
+        return self.low <= value <= self.high
+
+    def __str__(self) -> str:
+        return f"between {self.low:.4g} and {self.high:.4g}"
 
 
-def impulse_spread(*runs: RunResult) -> float:
-    """max / min - 1 of the P2 impulse (the plain integral of the main peak, report's
-    impulse_integral_pa_s) over the runs."""
-    values = []
-    for run in runs:
-        row = next(r for r in run_report.probe_report(run.file) if r["probe"] == study.PLATE_PROBE)
-        if not math.isfinite(row["impulse_integral_pa_s"]):
-            raise ValueError(f"no P2 pulse at c0 = {run.scene.c0:g} m/s")
-        values.append(row["impulse_integral_pa_s"])
-    return max(values) / min(values) - 1
+Goal = Within | AtMost | AtLeast | Between
 
 
-def _dam_break(run: RunResult) -> dambreak.DamBreak:
-    d = run_report.dambreak_report(run.file)
-    if d is None:
-        raise ValueError("the run is no dam break")
-    return d
+# --------------------------------------------------------------------------- runs
 
 
-def front_worst(aligned: bool) -> Callable[[RunResult], float]:
-    """|Z - Z_MM| / Z_MM at the worst of Martin & Moyce's points within T = 1 ... 3, on their
-    clock (aligned) or the run's (analysis.dambreak.compare_front)."""
-    def measure(run: RunResult) -> float:
-        d = _dam_break(run)
-        worst = (d.aligned if aligned else d.comparison).worst
-        if worst is None:
-            raise ValueError("no Martin & Moyce point inside the window before the front reached the wall")
-        return abs(worst.error)
-    return measure
+@dataclass(frozen=True)
+class SceneRun(cases.Case):
+    """A shipped scene (or .toml path) with `settings` (KEY=VALUE, as `--set`), run to a file."""
+
+    scene: str
+    settings: tuple[str, ...] = ()
+
+    def overrides(self) -> list[str]:
+        return list(self.settings)
+
+    @property
+    def name(self) -> str:
+        """scene_<hash of the settings>: the run file's stem (the runs table lists the settings)."""
+        digest = hashlib.sha1("\n".join(self.settings).encode()).hexdigest()[:8]
+        return f"{Path(self.scene).stem}_{digest}"
 
 
-def wall_peak_mbar(probe: str) -> Callable[[RunResult], float]:
-    def measure(run: RunResult) -> float:
-        p = next((w for w in _dam_break(run).probes if w.name == probe), None)
-        if p is None or not math.isfinite(p.peak):
-            raise ValueError(f"no peak at the wall probe {probe}")
-        return p.peak / dambreak.PA_PER_MBAR
-    return measure
+@dataclass(frozen=True)
+class HardCaseRun:
+    """A case of studies.hard_cases (its name) at spacing dx (None: its scene's)."""
+
+    case: str
+    dx: float | None = None
+
+    @property
+    def stem(self) -> str:
+        return f"hard_{self.case}" + (f"_dx{self.dx:g}" if self.dx is not None else "")
+
+
+RunSpec = SceneRun | HardCaseRun
+
+
+@dataclass(frozen=True)
+class Check:
+    """One row of the validation (studies/validate.py's docstring says what each field holds)."""
+
+    name: str
+    level: str
+    cases: tuple[RunSpec, ...]
+    measure: Callable[..., float]
+    goal: Goal | None
+    claim: str
+    unit: str = ""  # the value's unit in the table ("" for a ratio)
+
+
+# --------------------------------------------------------------------------- goals and measures of their own
 
 
 def lobovsky_band_mbar(sensor: int) -> Between:
@@ -126,29 +146,6 @@ def hard_case_metric(name: str) -> Callable[[hard_cases.Outcome], float]:
             raise ValueError(outcome.status)
         return float(outcome.metrics[name])
     return measure
-
-
-def matrix_case_report(run: RunResult) -> matrix.CaseReport:
-    return matrix.case_report(run.file, load_reference())
-
-
-def p2_over_experiment(run: RunResult) -> float:
-    peak = matrix_case_report(run).peak(matrix.ACOUSTIC_PROBE)
-    if peak is None or peak.ratio_experiment is None:
-        raise ValueError("no P2 peak or no experiment for this case")
-    return peak.ratio_experiment
-
-
-def p2_peak_bar(run: RunResult) -> float:
-    peak = matrix_case_report(run).peak(matrix.ACOUSTIC_PROBE)
-    if peak is None or peak.sim_bar is None:
-        raise ValueError("no P2 peak")
-    return peak.sim_bar
-
-
-def matrix_goals_met(*runs: RunResult) -> float:
-    """How many of matrix-report's accuracy goals (matrix.goal_checks) the runs meet."""
-    return float(sum(bool(g.met) for run in runs for g in matrix.goal_checks(matrix_case_report(run))))
 
 
 def matrix_goal_count(velocities=sweep.SEED_VELOCITIES, aerations=sweep.SEED_AERATIONS) -> int:
@@ -169,16 +166,18 @@ def _add_piston(rows: list[Check], level: str, dx: float, plateau_tolerance: dic
     the last three quarters of the run, the fronts' peaks at the fixed probes."""
     for preset in PRESETS:
         run = SceneRun("piston2d", (*study.CaseSpec("piston", dx, None, None, None, preset).overrides(), NO_FRAMES))
-        rows.append(Check(f"piston plateau / theory ({preset})", level, (run,), study_measure("piston", "plateau"),
+        rows.append(Check(f"piston plateau / theory ({preset})", level, (run,),
+                          measures.study_measure("piston", "plateau"),
                           Within(1.0, plateau_tolerance[preset]),
                           "README, Scenes (p = rho0 c0 V (1 + 2V/c0)); tests/test_physics.py (5 %); "
                           "docs/accuracy.md, error against wall time (accurate, dx = 0.01: -0.93 %)"))
-        rows.append(Check(f"piston front speed / c0 ({preset})", level, (run,), front_speed_over_c0, Within(1.0, 0.05),
+        rows.append(Check(f"piston front speed / c0 ({preset})", level, (run,), measures.front_speed_over_c0,
+                          Within(1.0, 0.05),
                           "README, Scenes (front speed c0); tests/test_physics.py (5 %)"))
         if preset == "accurate":
             for probe in study.PISTON_FRONT_PROBES:
                 rows.append(Check(f"piston front peak at {probe} / theory (accurate)", level, (run,),
-                                  study_measure("piston", f"front {probe}"), AtMost(1.10),
+                                  measures.study_measure("piston", f"front {probe}"), AtMost(1.10),
                                   "docs/accuracy.md, goals for the accurate preset (front <= 1.10)"))
 
 
@@ -187,8 +186,9 @@ def _add_plate(rows: list[Check], level: str, runs: dict[str, SceneRun], goals: 
     for preset, run in runs.items():
         mean_goal, overshoot_goal = goals[preset]
         rows.append(Check(f"plate V = 4 pure: acoustic mean / theory at P2 ({preset})", level, (run,),
-                          acoustic("ratio"), mean_goal, claim))
-        rows.append(Check(f"plate V = 4 pure: overshoot at P2 ({preset})", level, (run,), acoustic("overshoot"),
+                          measures.acoustic("ratio"), mean_goal, claim))
+        rows.append(Check(f"plate V = 4 pure: overshoot at P2 ({preset})", level, (run,),
+                          measures.acoustic("overshoot"),
                           overshoot_goal, claim))
 
 
@@ -196,7 +196,8 @@ def _add_impulse(rows: list[Check], level: str, dx: float) -> None:
     runs = tuple(SceneRun("plate2d", ("numerics.preset=accurate", f"resolution.dx={dx!r}", "plate.velocity=4.0",
                                       "fluid.aeration=0.0", f"fluid.c0={c0!r}", "time.end=0.003", NO_FRAMES))
                  for c0 in (200.0, 600.0, 1480.0))
-    rows.append(Check("P2 impulse over c0 = 200, 600, 1480 m/s: max / min - 1 (accurate)", level, runs, impulse_spread,
+    rows.append(Check("P2 impulse over c0 = 200, 600, 1480 m/s: max / min - 1 (accurate)", level, runs,
+                      measures.impulse_spread,
                       AtMost(0.10), "docs/accuracy.md, centre impulse over c0 within 10 %"))
 
 
@@ -210,48 +211,15 @@ def _add_still_tank(rows: list[Check], level: str, dx: float, claim: str) -> Non
                       hard_case_metric("max_speed_over_sqrt_gh"), AtMost(0.005), claim))
 
 
-EDGE_PROBES_3D = ("P1", "P3", "Y1", "Y3")  # plate3d's probes 0.1 m from the centre on the two axes
-SEED_LATE = 0.028  # the seed's last top view, 28 ms after contact (its Fig. 24)
-
-
-def edge_spread_3d(run: RunResult) -> float:
-    """max / min - 1 of the four edge probes' peaks of a symmetric plate3d run."""
-    peaks = [float(run.probe(n).max()) for n in EDGE_PROBES_3D]
-    return max(peaks) / min(peaks) - 1
-
-
-def centre_over_edges_3d(run: RunResult) -> float:
-    """The centre's peak (P2) over the largest of the four edge probes' peaks."""
-    return float(run.probe("P2").max()) / max(float(run.probe(n).max()) for n in EDGE_PROBES_3D)
-
-
-def splash_height_mm(run: RunResult) -> float:
-    """The splash's height (analysis/splash.py) at the seed's last top view, in mm."""
-    (row,) = splash.splash_report(run.file, [SEED_LATE])
-    return row["height_m"] * 1e3
-
-
-def splash_spread(*runs: RunResult) -> float:
-    """max / min - 1 over the runs of the splash's height and front at 28 ms, the larger of the two."""
-    rows = [splash.splash_report(run.file, [SEED_LATE])[0] for run in runs]
-    spreads = []
-    for key in ("height_m", "front_m"):
-        values = [r[key] for r in rows]
-        if min(values) <= 0:
-            raise ValueError(f"no splash {key[:-2]} at 28 ms in one of the runs")
-        spreads.append(max(values) / min(values) - 1)
-    return max(spreads)
-
-
 def _add_plate3d(rows: list[Check], level: str, dx: float, claim: str) -> None:
     """plate3d (the accurate preset, to 30 ms after contact) at dx: its symmetry, its centre and its splash."""
     run = SceneRun("plate3d", (f"resolution.dx={dx!r}",))
     rows.append(Check(f"plate3d dx = {dx:g}: the four edge probes' peaks, max / min - 1", level, (run,),
-                      edge_spread_3d, AtMost(0.005), claim))
+                      measures.edge_spread_3d, AtMost(0.005), claim))
     rows.append(Check(f"plate3d dx = {dx:g}: P2 peak over the edge probes' largest", level, (run,),
-                      centre_over_edges_3d, AtLeast(1.0), claim))
+                      measures.centre_over_edges_3d, AtLeast(1.0), claim))
     rows.append(Check(f"plate3d dx = {dx:g}: splash height 28 ms after contact (mm)", level, (run,),
-                      splash_height_mm, AtLeast(1.0), claim, unit="mm"))
+                      measures.splash_height_mm, AtLeast(1.0), claim, unit="mm"))
 
 
 MARTIN_MOYCE = ("tank.water_length=0.3", "tank.water_depth=0.6", "fluid.c0=50", "time.end=0.45")
@@ -261,9 +229,9 @@ def _add_front(rows: list[Check], level: str, dx: float, goals: tuple[Goal, Goal
     run = SceneRun("dambreak2d", (*MARTIN_MOYCE, f"resolution.dx={dx!r}"))
     their, own = goals
     rows.append(Check("dam-break front on Martin & Moyce's clock: worst relative error of Z", level, (run,),
-                      front_worst(aligned=True), their, claim))
+                      measures.front_worst(aligned=True), their, claim))
     rows.append(Check("dam-break front on the run's own clock: worst relative error of Z", level, (run,),
-                      front_worst(aligned=False), own, claim))
+                      measures.front_worst(aligned=False), own, claim))
 
 
 def matrix_label(velocity: float, aeration: float, c0: float | None = None) -> str:
@@ -295,53 +263,7 @@ def acoustic_range_row(model: str, field_name: str, water: str, end: str) -> str
     return f"matrix, {water}: {what}, {end} ({model})"
 
 
-def mean_log_ratio(*runs: RunResult) -> float:
-    """Mean over the runs of |ln(P2 peak / experiment)|, the runs without an experiment left out."""
-    logs = []
-    for run in runs:
-        peak = matrix_case_report(run).peak(matrix.ACOUSTIC_PROBE)
-        if peak is not None and peak.ratio_experiment is not None:
-            logs.append(abs(math.log(peak.ratio_experiment)))
-    if not logs:
-        raise ValueError("no case with an experiment")
-    return sum(logs) / len(logs)
-
-
-def acoustic_extreme(field_name: str, pick: Callable) -> Callable[..., float]:
-    """min or max over the runs of a field of the acoustic check (acoustic)."""
-    def measure(*runs: RunResult) -> float:
-        return float(pick(acoustic(field_name)(run) for run in runs))
-    return measure
-
-
-def p2_rise_time_ms(run: RunResult) -> float:
-    """P2's rise from the start of its main pulse (a tenth of the peak) to the peak, in ms
-    (analysis.series.pulse_impulse, as `taichi-sph report` gives it)."""
-    row = next(r for r in run_report.probe_report(run.file) if r["probe"] == matrix.ACOUSTIC_PROBE)
-    if not math.isfinite(row["rise_time"]):
-        raise ValueError("no P2 pulse")
-    return row["rise_time"] * 1e3
-
-
-def edge_over_centre(run: RunResult) -> float:
-    """The larger edge-probe peak (P1, P3) over the centre's (P2), each the impact window's peak."""
-    report = matrix_case_report(run)
-    peaks = [report.peak(n) for n in (matrix.ACOUSTIC_PROBE, *matrix.EDGE_PROBES)]
-    if any(p is None or p.sim_bar is None for p in peaks):
-        raise ValueError("a plate probe has no peak")
-    return max(p.sim_bar for p in peaks[1:]) / peaks[0].sim_bar
-
-
 SHAPE_MODELS = ("accurate", "air")  # the models whose pulse shape the air's docs compare
-
-
-def p2_impulse_over_experiment(run: RunResult) -> float:
-    """The seed's impulse of P2's main pulse over the experiment's (seed Table 5, pure water);
-    a lower bound where the pulse had not fallen back within the impact window."""
-    impulse = next(i for i in matrix_case_report(run).impulses if i.probe == matrix.ACOUSTIC_PROBE)
-    if impulse.ratio_experiment is None:
-        raise ValueError("no P2 impulse or no experiment for this case")
-    return impulse.ratio_experiment
 
 
 def _add_experiment_rows(rows: list[Check], model: str, cases: list, runs: list[SceneRun], pure_goal: Goal | None,
@@ -353,24 +275,25 @@ def _add_experiment_rows(rows: list[Check], model: str, cases: list, runs: list[
     for case, run in zip(cases, runs, strict=True):
         c0 = None if model == "air" else case.c0
         rows.append(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 peak (bar)"), "full", (run,),
-                          p2_peak_bar, None, "README, Results at a glance", unit="bar"))
+                          measures.p2_peak_bar, None, "README, Results at a glance", unit="bar"))
         experiment = reference.peak(case.aeration, case.velocity, matrix.ACOUSTIC_PROBE)
         if experiment is not None and experiment.experiment_bar is not None:
             pure = same_aeration(case.aeration, 0.0)
             rows.append(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 peak / experiment"), "full",
-                              (run,), p2_over_experiment, pure_goal if pure else aerated_goal, claim))
+                              (run,), measures.p2_over_experiment, pure_goal if pure else aerated_goal, claim))
             if model == "air" and pure:
                 rows.append(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 impulse / experiment"),
-                                  "full", (run,), p2_impulse_over_experiment, IMPULSE_GOAL,
+                                  "full", (run,), measures.p2_impulse_over_experiment, IMPULSE_GOAL,
                                   "docs/air.md (goal +-20 %; a lower bound where the pulse outlasts the impact "
                                   "window)"))
         if model in SHAPE_MODELS:
             rows.append(Check(matrix_row(model, case.velocity, case.aeration, c0, "P2 rise time (ms)"), "full", (run,),
-                              p2_rise_time_ms, None, "docs/air.md, what the air changes", unit="ms"))
+                              measures.p2_rise_time_ms, None, "docs/air.md, what the air changes", unit="ms"))
             rows.append(Check(matrix_row(model, case.velocity, case.aeration, c0, "edge / centre peak"), "full", (run,),
-                              edge_over_centre, None, "docs/air.md, what the air changes (the experiment's edges "
+                              measures.edge_over_centre, None,
+                              "docs/air.md, what the air changes (the experiment's edges "
                               "reach the centre in 7 of 8 aerated cases)"))
-    rows.append(Check(mean_log_ratio_row(model), "full", tuple(runs), mean_log_ratio,
+    rows.append(Check(mean_log_ratio_row(model), "full", tuple(runs), measures.mean_log_ratio,
                       AtMost(MEAN_LOG_GOAL) if model == "air" else None,
                       "README, Results at a glance" + ("; docs/air.md (goal 0.15)" if model == "air" else "")))
 
@@ -391,29 +314,11 @@ def _add_matrix(rows: list[Check], dx: float) -> dict[str, SceneRun]:
             for field_name in ("ratio", "overshoot"):
                 for end, pick in (("lowest", min), ("highest", max)):
                     rows.append(Check(acoustic_range_row(preset, field_name, water, end), "full", tuple(chosen),
-                                      acoustic_extreme(field_name, pick), None,
+                                      measures.acoustic_extreme(field_name, pick), None,
                                       "README, Results at a glance; docs/reproduction.md, docs/accuracy.md"))
         rows.append(Check(f"matrix: matrix-report goals met, of {goal_count} ({preset})", "full", tuple(runs),
-                          matrix_goals_met, AtLeast(goal_count), "README, Results at a glance"))
+                          measures.matrix_goals_met, AtLeast(goal_count), "README, Results at a glance"))
     return v4_pure
-
-
-def gas_piston(field_name: str) -> Callable[[RunResult], float]:
-    """A gas piston's peak (or its time) over the theory's (analysis.report.gas_piston_report)."""
-    def measure(run: RunResult) -> float:
-        g = run_report.gas_piston_report(run.file)
-        if g is None or "error" in g:
-            raise ValueError(f"no gas piston peak ({(g or {}).get('error', 'the run is no gas piston')})")
-        return g[f"peak_{field_name}"] / g[f"theory_{field_name}"]
-    return measure
-
-
-def still_air_tank(run: RunResult) -> float:
-    """hydrostatic2d_air: the mid-depth probe's late mean over rho0 g (H - z) - 1."""
-    s = run.scene
-    late = run.file.time > 0.6 * s.time.end
-    expected = s.fluid.rho0 * s.fluid.gravity * (s.water_surface - s.probes[0].position[-1])
-    return float(run.probe(s.probes[0].name)[late].mean() / expected - 1.0)
 
 
 def _add_gas_piston(rows: list[Check], level: str, dx: float, impact_numbers: tuple[float, ...], peak: float,
@@ -422,9 +327,10 @@ def _add_gas_piston(rows: list[Check], level: str, dx: float, impact_numbers: tu
     for s in impact_numbers:
         speed = math.sqrt(s * 101325.0 * 0.3 / 1000.0)
         run = SceneRun("gaspiston2d", (f"resolution.dx={dx}", f"fluid.initial_speed={speed:.6g}", NO_FRAMES))
-        rows.append(Check(f"gas piston S = {s:g}: peak air pressure / theory", level, (run,), gas_piston("pa"),
+        rows.append(Check(f"gas piston S = {s:g}: peak air pressure / theory", level, (run,), measures.gas_piston("pa"),
                           Within(1.0, peak), claim))
-        rows.append(Check(f"gas piston S = {s:g}: time to the peak / theory", level, (run,), gas_piston("time_s"),
+        rows.append(Check(f"gas piston S = {s:g}: time to the peak / theory", level, (run,),
+                          measures.gas_piston("time_s"),
                           Within(1.0, time), claim))
 
 
@@ -440,7 +346,7 @@ def _add_air(rows: list[Check], level: str) -> None:
     (docs/air.md: no goal met today)."""
     if level == "quick":
         rows.append(Check("still tank under air: mid-depth probe / rho0 g (H - z) - 1", level,
-                          (SceneRun("hydrostatic2d_air", ()),), still_air_tank, Between(-0.05, 0.05),
+                          (SceneRun("hydrostatic2d_air", ()),), measures.still_air_tank, Between(-0.05, 0.05),
                           "tests/test_air.py (measured +2.5 %)"))
         return
     cases = sweep.matrix_cases()
@@ -554,9 +460,10 @@ def builtin_checks() -> list[Check]:
     _add_plate3d(rows, "full", 0.01, "docs/3d.md (the seed's case)")
     rows.append(Check("plate3d splash at 28 ms, dx = 0.02 against 0.01: max / min - 1 of height and front", "full",
                       (SceneRun("plate3d", ("resolution.dx=0.02",)), SceneRun("plate3d", ("resolution.dx=0.01",))),
-                      splash_spread, AtMost(0.10), "docs/3d.md, the splash converged within 10 %"))
+                      measures.splash_spread, AtMost(0.10), "docs/3d.md, the splash converged within 10 %"))
     rows.append(Check("dam break S1 peak (mbar), dx = 0.00125", "full",
-                      (SceneRun("dambreak2d", ("resolution.dx=0.00125", "time.end=0.44")),), wall_peak_mbar("S1"),
+                      (SceneRun("dambreak2d", ("resolution.dx=0.00125", "time.end=0.44")),),
+                      measures.wall_peak_mbar("S1"),
                       lobovsky_band_mbar(1), "docs/dambreak.md, S1 inside Lobovsky's band at dx = 0.00125",
                       unit="mbar"))
     return rows

@@ -33,12 +33,12 @@ from taichi_sph.studies import sweep
 from taichi_sph.studies.validate_checks import (
     AIR_MATRIX_DX,
     GAS_PISTON_FULL,
+    SceneRun,
     acoustic_range_row,
     matrix_goal_count,
     matrix_row,
     mean_log_ratio_row,
 )
-from taichi_sph.studies.validate_types import SceneRun
 from taichi_sph.units import PA_PER_BAR, PERCENT
 
 BLOCK = re.compile(r"(<!-- validate: (?P<name>[a-z0-9-]+) -->\n)(?P<body>.*?)(<!-- /validate -->)", re.DOTALL)
