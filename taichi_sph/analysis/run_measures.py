@@ -116,12 +116,12 @@ def theory(run: RunResult) -> float:
 
 def study_measure(case: str, name: str) -> Callable[[RunResult], float]:
     """The study's measure `name` (MEASURES[case]) over theory."""
-    def measure(run: RunResult) -> float:
+    def over_theory(run: RunResult) -> float:
         values, problems = measure(case, run.file.time, run.file.probes, run.scene)
         if name in problems:
             raise ValueError(problems[name])
         return values[name] / theory(run)
-    return measure
+    return over_theory
 
 
 def front_speed_over_c0(run: RunResult) -> float:
@@ -136,12 +136,12 @@ def front_speed_over_c0(run: RunResult) -> float:
 
 def acoustic(field_name: str) -> Callable[[RunResult], float]:
     """A field of `taichi-sph report`'s acoustic check (analysis.report.acoustic_report)."""
-    def measure(run: RunResult) -> float:
+    def of_run(run: RunResult) -> float:
         a = run_report.acoustic_report(run.file)
         if a is None or "error" in a:
             raise ValueError(a["error"] if a else "no acoustic check for this run")
         return float(a[field_name])
-    return measure
+    return of_run
 
 
 def impulse_spread(*runs: RunResult) -> float:
@@ -166,22 +166,22 @@ def _dam_break(run: RunResult) -> dambreak.DamBreak:
 def front_worst(aligned: bool) -> Callable[[RunResult], float]:
     """|Z - Z_MM| / Z_MM at the worst of Martin & Moyce's points within T = 1 ... 3, on their
     clock (aligned) or the run's (analysis.dambreak.compare_front)."""
-    def measure(run: RunResult) -> float:
+    def of_run(run: RunResult) -> float:
         d = _dam_break(run)
         worst = (d.aligned if aligned else d.comparison).worst
         if worst is None:
             raise ValueError("no Martin & Moyce point inside the window before the front reached the wall")
         return abs(worst.error)
-    return measure
+    return of_run
 
 
 def wall_peak_mbar(probe: str) -> Callable[[RunResult], float]:
-    def measure(run: RunResult) -> float:
+    def of_run(run: RunResult) -> float:
         p = next((w for w in _dam_break(run).probes if w.name == probe), None)
         if p is None or not math.isfinite(p.peak):
             raise ValueError(f"no peak at the wall probe {probe}")
         return p.peak / dambreak.PA_PER_MBAR
-    return measure
+    return of_run
 
 
 def matrix_case_report(run: RunResult) -> matrix.CaseReport:
@@ -244,21 +244,15 @@ def splash_spread(*runs: RunResult) -> float:
 
 def mean_log_ratio(*runs: RunResult) -> float:
     """Mean over the runs of |ln(P2 peak / experiment)|, the runs without an experiment left out."""
-    logs = []
-    for run in runs:
-        peak = matrix_case_report(run).peak(matrix.ACOUSTIC_PROBE)
-        if peak is not None and peak.ratio_experiment is not None:
-            logs.append(abs(math.log(peak.ratio_experiment)))
-    if not logs:
-        raise ValueError("no case with an experiment")
-    return sum(logs) / len(logs)
+    peaks = [matrix_case_report(run).peak(matrix.ACOUSTIC_PROBE) for run in runs]
+    return series.mean_abs_log(None if p is None else p.ratio_experiment for p in peaks)
 
 
 def acoustic_extreme(field_name: str, pick: Callable) -> Callable[..., float]:
     """min or max over the runs of a field of the acoustic check (acoustic)."""
-    def measure(*runs: RunResult) -> float:
+    def of_run(*runs: RunResult) -> float:
         return float(pick(acoustic(field_name)(run) for run in runs))
-    return measure
+    return of_run
 
 
 def p2_rise_time_ms(run: RunResult) -> float:
@@ -290,12 +284,12 @@ def p2_impulse_over_experiment(run: RunResult) -> float:
 
 def gas_piston(field_name: str) -> Callable[[RunResult], float]:
     """A gas piston's peak (or its time) over the theory's (analysis.report.gas_piston_report)."""
-    def measure(run: RunResult) -> float:
+    def of_run(run: RunResult) -> float:
         g = run_report.gas_piston_report(run.file)
         if g is None or "error" in g:
             raise ValueError(f"no gas piston peak ({(g or {}).get('error', 'the run is no gas piston')})")
         return g[f"peak_{field_name}"] / g[f"theory_{field_name}"]
-    return measure
+    return of_run
 
 
 def still_air_tank(run: RunResult) -> float:

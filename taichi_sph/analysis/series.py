@@ -352,6 +352,15 @@ def acoustic_check(
     )
 
 
+def mean_abs_log(ratios) -> float:
+    """Mean |ln r| over the ratios that are not None (a model against the experiment: 0 is exact,
+    ln 2 a factor of two either way); ValueError when none is given."""
+    logs = [abs(np.log(r)) for r in ratios if r is not None]
+    if not logs:
+        raise ValueError("no case with an experiment")
+    return float(np.mean(logs))
+
+
 def relative_error(value: float, reference: float) -> float:
     """Relative error (value - reference) / reference; ValueError if reference == 0."""
     value = _finite("value", value)

@@ -1,10 +1,11 @@
-"""Many runs at once: the seed's matrix (sweep, matrix-report, plots), the error-against-cost
-study, the stability hard cases, the benchmark, and the reference data they compare with.
+"""The commands that run sets of cases: the seed's matrix (sweep), the error-against-cost study,
+the stability hard cases, validate, and the benchmark.
 
-- cases: the one case type (a scene, its overrides, a name) that sweep, study and hard_cases run;
-- tables: the one Markdown table writer;
-- reference: the seed's published tables (reference/*.csv beside it);
-- matrix_results: what a set of plate runs measured against those tables, and the accuracy goals;
-- matrix_report (the command, its Markdown and CSV) and plots (its figures) read matrix_results;
-- sweep, study, hard_cases, bench: the commands that make the runs.
+- cases: the one case type and the one way of running a set of cases (cluster: on Dask or the
+  local pool, with case_progress's progress line), as run files or as calls whose results are kept;
+- sweep, study (its table: study_report), hard_cases, validate (its rows: validate_checks; the
+  docs' blocks: validate_docs): the commands that make the runs;
+- matrix_report and cushion_cases: the commands that read a set of run files, or solve the lumped
+  cushion, against the seed's tables (their numbers are analysis/'s);
+- bench and yardstick: the step's speed on this machine.
 """

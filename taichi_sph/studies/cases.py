@@ -32,6 +32,7 @@ finished by running it again.
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -40,12 +41,12 @@ from pathlib import Path
 
 from taichi_sph.config import catalogue
 from taichi_sph.config import scene as scene_mod
-from taichi_sph.errors import OutputError, SceneError
+from taichi_sph.errors import OutputError, SceneError, UsageError
 from taichi_sph.io.hdf5 import differing_scene_values, read_run
 from taichi_sph.studies import cluster
 from taichi_sph.version import __version__
 
-__all__ = ["Case", "CaseResult", "run_set", "run_files", "run_calls", "case_command", "file_state"]
+__all__ = ["Case", "CaseResult", "run_set", "run_files", "run_calls", "case_command", "file_state", "number_list"]
 
 XDMF = (".xdmf",)  # a run's ParaView index, written beside its HDF5 file (io/hdf5.py), moved with it
 
@@ -330,3 +331,17 @@ def run_calls(label: str, calls: Sequence[tuple[str, str, dict]], folder: Path, 
 
     run_set(label, [job for _, job, _ in todo], on_result=ended, **where)
     return rows
+
+
+def number_list(option: str, text: str, example: str, positive: bool = False) -> list[float]:
+    """'4,5,7' -> [4.0, 5.0, 7.0], the numbers a study's option lists; UsageError naming the
+    option, its text and what was expected (e.g. `example`)."""
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        values = []
+    if not values or not all(math.isfinite(v) for v in values):
+        raise UsageError(f"{option} {text}: expected numbers separated by commas, e.g. {example}")
+    if positive and any(v <= 0 for v in values):
+        raise UsageError(f"{option} {text}: expected positive values")
+    return values

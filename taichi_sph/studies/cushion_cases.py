@@ -10,10 +10,10 @@ the bubbly mixture) and the air; nothing is run, and nothing is fitted to the ex
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from taichi_sph.analysis import series
 from taichi_sph.analysis.reference_tables import ReferenceTables, load_reference, same_aeration
 from taichi_sph.config import scene as scene_mod
 from taichi_sph.studies import sweep
@@ -99,10 +99,7 @@ def matrix(scene: str = DEFAULT_SCENE, overrides: list[str] = (), shape: str | N
 
 def mean_log_ratio(cases: list[CushionCase]) -> float:
     """Mean |ln(P2 / experiment)| over the cases with an experiment."""
-    logs = [abs(math.log(c.ratio)) for c in cases if c.ratio is not None]
-    if not logs:
-        raise ValueError("no case with an experiment")
-    return sum(logs) / len(logs)
+    return series.mean_abs_log(c.ratio for c in cases)
 
 
 def add_parser(subparsers) -> None:

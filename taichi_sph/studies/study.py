@@ -265,18 +265,6 @@ def run_study(specs: list[CaseSpec], extra: list[str] = (), on_row=None, *, out_
 # --------------------------------------------------------------------------- command line
 
 
-def _number_list(option: str, text: str, positive: bool = True) -> list[float]:
-    try:
-        values = [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise UsageError(f"{option} {text}: expected numbers separated by commas, e.g. 0.04,0.02") from None
-    if not values or not all(math.isfinite(v) for v in values):
-        raise UsageError(f"{option} {text}: expected numbers separated by commas, e.g. 0.04,0.02")
-    if positive and any(v <= 0 for v in values):
-        raise UsageError(f"{option} {text}: expected positive values")
-    return values
-
-
 def _names(option: str, text: str, allowed) -> list[str]:
     names = [x.strip() for x in text.split(",") if x.strip()]
     bad = [n for n in names if n not in allowed]
@@ -289,15 +277,15 @@ def specs_from_args(args) -> list[CaseSpec]:
     """Validate the options; the runs in order: case, then h/dx, then c0, then dx coarse to
     fine, then the presets (alternating at each dx, so that both curves are timed under the
     same load)."""
-    dxs = sorted(set(_number_list("--dx", args.dx)), reverse=True)
+    dxs = sorted(set(cases.number_list("--dx", args.dx, "0.04,0.02", positive=True)), reverse=True)
     names = _names("--cases", args.cases, CASES)
     presets = _names("--presets", getattr(args, "presets", ",".join(PRESETS)), tuple(PRESETS))
     chosen = [s for s in args.set if s.split("=", 1)[0].strip() == "numerics.preset"]
     if chosen:
         raise UsageError(f"--set {chosen[0]}: the study runs each preset of --presets (default "
                          f"{','.join(PRESETS)}); choose them there")
-    hs = _number_list("--h-over-dx", args.h_over_dx) if args.h_over_dx else [None]
-    c0s = _number_list("--c0", args.c0) if args.c0 else [None]
+    hs = cases.number_list("--h-over-dx", args.h_over_dx, "0.04,0.02", positive=True) if args.h_over_dx else [None]
+    c0s = cases.number_list("--c0", args.c0, "0.04,0.02", positive=True) if args.c0 else [None]
     end = getattr(args, "end", None)
     if end is not None and not (math.isfinite(end) and end > 0):
         raise UsageError(f"--end {end}: expected a positive time in seconds")

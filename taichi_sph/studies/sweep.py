@@ -27,7 +27,6 @@ the client and the workers share.
 from __future__ import annotations
 
 import itertools
-import math
 import re
 import sys
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -248,16 +247,6 @@ def run_grid(out_dir: str | Path, grid: Sequence[str], jobs: int | None = None, 
 # --------------------------------------------------------------------------- command line
 
 
-def _number_list(option: str, text: str) -> list[float]:
-    try:
-        values = [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise UsageError(f"{option} {text}: expected numbers separated by commas, e.g. 4,5,7") from None
-    if not values or not all(math.isfinite(v) for v in values):
-        raise UsageError(f"{option} {text}: expected numbers separated by commas, e.g. 4,5,7")
-    return values
-
-
 def add_parser(subparsers) -> None:
     """Register `taichi-sph sweep OUT_DIR [--grid KEY=V1,V2 ...] [--jobs N] [--scheduler ...] [--redo] ...`."""
     q = subparsers.add_parser("sweep", help="run the seed's velocity x aeration matrix of plate2d, or a --grid")
@@ -303,8 +292,10 @@ def cmd_sweep(args) -> int:
         if grid:
             results = run_grid(args.out_dir, grid, **where)
         else:
-            velocities = _number_list("--velocities", args.velocities or ",".join(map(str, SEED_VELOCITIES)))
-            aerations = _number_list("--aerations", args.aerations or ",".join(map(str, SEED_AERATIONS)))
+            velocities = cases.number_list("--velocities", args.velocities or ",".join(map(str, SEED_VELOCITIES)),
+                                           "4,5,7")
+            aerations = cases.number_list("--aerations", args.aerations or ",".join(map(str, SEED_AERATIONS)),
+                                          "4,5,7")
             results = run_matrix(args.out_dir, velocities, aerations, **where)
     except (ValueError, ReferenceDataError) as exc:
         raise UsageError(str(exc)) from None
