@@ -28,7 +28,7 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
@@ -37,8 +37,9 @@ from taichi_sph.analysis.reference_tables import ReferenceTables, load_reference
 from taichi_sph.analysis.tables import markdown_table
 from taichi_sph.units import PA_PER_BAR, PERCENT
 
-if TYPE_CHECKING:  # a run file as io.hdf5.read_run gives it; the caller reads the files
-    from taichi_sph.io.hdf5 import RunFile
+# A run file is what io.hdf5.read_run gives (RunFile: attrs, scene_values, time, probes, frames);
+# the caller reads the files, so nothing here imports the I/O floor above it.
+RunFile = Any
 
 # The pulse bounds of an impulse sit where p falls to this fraction of the peak (report's default).
 DEFAULT_THRESHOLD = 0.1

@@ -14,17 +14,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
 from taichi_sph.analysis import dambreak, matrix, series, splash
 from taichi_sph.analysis import report as run_report
 from taichi_sph.analysis.reference_tables import load_reference
-
-if TYPE_CHECKING:  # the run file as io.hdf5.read_run gives it, the Scene that made it
-    from taichi_sph.config.scene_model import Scene
-    from taichi_sph.io.hdf5 import RunFile
+from taichi_sph.config.scene_model import Scene
 
 PLATE_PROBE = "P2"
 PISTON_PROBE = "plate"
@@ -43,7 +40,7 @@ class RunResult:
     wall time (s) and its status."""
 
     scene: Scene
-    file: RunFile
+    file: Any  # io.hdf5.RunFile, read by the caller (nothing here imports the I/O floor above)
     wall_s: float
 
     @property

@@ -43,10 +43,12 @@ from taichi_sph.config import catalogue
 from taichi_sph.config import scene as scene_mod
 from taichi_sph.errors import OutputError, SceneError, UsageError
 from taichi_sph.io.hdf5 import differing_scene_values, read_run
+from taichi_sph.platform import awake, backend
 from taichi_sph.studies import cluster
 from taichi_sph.version import __version__
 
-__all__ = ["Case", "CaseResult", "run_set", "run_files", "run_calls", "case_command", "file_state", "number_list"]
+__all__ = ["Case", "CaseResult", "run_set", "run_files", "run_calls", "case_command", "file_state", "number_list",
+           "add_options", "check_options"]
 
 XDMF = (".xdmf",)  # a run's ParaView index, written beside its HDF5 file (io/hdf5.py), moved with it
 
@@ -331,6 +333,33 @@ def run_calls(label: str, calls: Sequence[tuple[str, str, dict]], folder: Path, 
 
     run_set(label, [job for _, job, _ in todo], on_result=ended, **where)
     return rows
+
+
+# --------------------------------------------------------------------------- the options they share
+
+
+def add_options(q, jobs_default: str, redo: str, fp: bool = True, keep_awake: bool = True) -> None:
+    """The options of a command that runs a set of cases: --arch (and --fp), --redo (rerun the
+    cases whose `redo`), --jobs, --scheduler and --cluster-config (cluster.add_options; jobs_default
+    in words) and --keep-awake."""
+    q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
+    if fp:
+        q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
+    q.add_argument("--redo", action="store_true", help=f"rerun cases whose {redo}")
+    cluster.add_options(q, jobs_default)
+    if keep_awake:
+        awake.add_option(q)
+
+
+def check_options(args) -> None:
+    """UsageError for a bad --fp, --arch, --keep-awake, --jobs, --scheduler or --cluster-config,
+    before anything runs (a command without --fp or --keep-awake skips its check)."""
+    if hasattr(args, "fp"):
+        backend.parse_fp(args.fp)
+    backend.check_arch(args.arch)
+    if hasattr(args, "keep_awake"):
+        awake.check_mode(args.keep_awake)
+    cluster.check_options(args)
 
 
 def number_list(option: str, text: str, example: str, positive: bool = False) -> list[float]:

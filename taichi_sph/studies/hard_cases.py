@@ -27,7 +27,7 @@ from taichi_sph.analysis import series
 from taichi_sph.analysis.tables import markdown_table
 from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
 from taichi_sph.platform import awake, backend
-from taichi_sph.studies import cases, cluster
+from taichi_sph.studies import cases
 
 
 @dataclass
@@ -322,10 +322,8 @@ def add_parser(subparsers) -> None:
     q.add_argument("--dx", type=float, default=None, help="particle spacing for every case (default: each scene's)")
     q.add_argument("--only", nargs="+", metavar="NAME", help=f"run only these: {', '.join(CASES)}")
     q.add_argument("--out", default="renders/hard_cases", help="folder for hard_cases.md and .json")
-    q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
-    q.add_argument("--redo", action="store_true", help="rerun cases whose outcome is already in DIR/cases")
-    cluster.add_options(q, "1, as the table reports each case's wall time")
-    awake.add_option(q)
+    cases.add_options(q, "1, as the table reports each case's wall time", redo="outcome is already in DIR/cases",
+                      fp=False)
 
 
 def cmd_hard_cases(args) -> int:
@@ -335,9 +333,7 @@ def cmd_hard_cases(args) -> int:
         raise UsageError(f"--only {' '.join(unknown)}: unknown case; expected some of {', '.join(CASES)}")
     if args.dx is not None and not args.dx > 0:
         raise UsageError(f"--dx {args.dx}: expected a positive spacing in metres")
-    backend.check_arch(args.arch)
-    awake.check_mode(args.keep_awake)
-    cluster.check_options(args)
+    cases.check_options(args)
     for n in names:
         CASES[n].load(args.dx)  # every scene variant validated before anything runs
     out = Path(args.out)

@@ -58,8 +58,8 @@ from taichi_sph.analysis.run_measures import (
 )
 from taichi_sph.config.scene import PRESETS
 from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
-from taichi_sph.platform import awake, backend
-from taichi_sph.studies import cases, cluster
+from taichi_sph.platform import awake
+from taichi_sph.studies import cases
 from taichi_sph.studies.study_report import measure_rows, write_outputs
 from taichi_sph.units import PA_PER_BAR
 
@@ -309,11 +309,7 @@ def add_parser(subparsers) -> None:
                    help="end time (s) for every case (default: piston the scene's, plate 0.002)")
     q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene key in every run (repeatable; it wins over the preset's keys)")
-    q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
-    q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
-    q.add_argument("--redo", action="store_true", help="rerun cases whose row is already in OUT_DIR/cases")
-    cluster.add_options(q, "1, so that no two timed cases share the cores")
-    awake.add_option(q)
+    cases.add_options(q, "1, so that no two timed cases share the cores", redo="row is already in OUT_DIR/cases")
 
 
 def study_notes(rows: list[dict], arch: str, fp: str, jobs: int | None) -> list[str]:
@@ -337,10 +333,7 @@ def study_notes(rows: list[dict], arch: str, fp: str, jobs: int | None) -> list[
 
 
 def cmd_study(args) -> int:
-    backend.parse_fp(args.fp)
-    backend.check_arch(args.arch)
-    awake.check_mode(args.keep_awake)
-    cluster.check_options(args)
+    cases.check_options(args)
     specs = specs_from_args(args)
     out_dir = Path(args.out_dir)
     if out_dir.exists() and not out_dir.is_dir():

@@ -37,8 +37,7 @@ from taichi_sph.analysis.reference_tables import load_reference, same_aeration
 from taichi_sph.config import catalogue
 from taichi_sph.config.scene import SceneError, parse_override
 from taichi_sph.errors import EXIT_INTERRUPTED, ReferenceDataError, UsageError
-from taichi_sph.platform import backend
-from taichi_sph.studies import cases, cluster
+from taichi_sph.studies import cases
 from taichi_sph.units import PERCENT
 
 __all__ = [
@@ -254,8 +253,7 @@ def add_parser(subparsers) -> None:
     q.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="run the cartesian product of these values instead of the matrix (repeatable), "
                         "e.g. --grid plate.velocity=4,5 --grid resolution.dx=0.02,0.01")
-    cluster.add_options(q, "the number of CPUs")
-    q.add_argument("--redo", action="store_true", help="rerun cases whose file is already complete")
+    cases.add_options(q, "the number of CPUs", redo="file is already complete", keep_awake=False)
     q.add_argument("--velocities", default=None,
                    help=f"plate speeds in m/s (default {','.join(_number(v) for v in SEED_VELOCITIES)})")
     q.add_argument("--aerations", default=None,
@@ -265,8 +263,6 @@ def add_parser(subparsers) -> None:
                    help="a shipped scene's name (plate3d) or a scene file (default plate2d)")
     q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override passed to every case, e.g. --set resolution.dx=0.02 (repeatable)")
-    q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
-    q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
 
 
 def _result_line(result: cases.CaseResult) -> str:
@@ -278,9 +274,7 @@ def _result_line(result: cases.CaseResult) -> str:
 
 def cmd_sweep(args) -> int:
     """Run the matrix or the grid, print a line per case as it ends and a summary; exit 1 if any failed."""
-    backend.parse_fp(args.fp)
-    backend.check_arch(args.arch)
-    cluster.check_options(args)
+    cases.check_options(args)
     grid = getattr(args, "grid", [])
     if grid and (args.velocities is not None or args.aerations is not None):
         raise UsageError("--grid replaces the velocity x aeration matrix: give no --velocities or --aerations with it")
