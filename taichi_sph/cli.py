@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from taichi_sph.errors import EXIT_BLOWUP, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UsageError, UserError
-from taichi_sph.platform import awake
+from taichi_sph.platform import awake, backend
 from taichi_sph.render import commands as render_commands
 from taichi_sph.units import MS_PER_S
 from taichi_sph.version import __version__
@@ -27,8 +27,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     def backend_args(q):
-        q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
-        q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
+        backend.add_options(q)
         awake.add_option(q)
 
     run = sub.add_parser("run", help="simulate a scene and write an HDF5 file")
@@ -93,7 +92,6 @@ def cmd_run(args) -> int:
     from taichi_sph.config import scene as scene_mod
     from taichi_sph.io.hdf5 import check_writable, read_run
     from taichi_sph.io.runner import Interrupted, execute
-    from taichi_sph.platform import backend
     from taichi_sph.sph.solver import BlowUp
 
     overrides = list(args.set)
@@ -204,7 +202,6 @@ def _report_figures(args, run_file) -> list[str]:
 
 def cmd_bench(args) -> int:
     from taichi_sph.io.hdf5 import to_json
-    from taichi_sph.platform import backend
     from taichi_sph.studies.bench import as_dict, run_bench
 
     if args.dx is not None and not args.dx > 0:

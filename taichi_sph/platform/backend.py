@@ -16,6 +16,14 @@ ARCHES = ("cpu", "cuda", "vulkan", "metal", "gpu")
 PRECISIONS = (32, 64)
 
 
+def add_options(parser, fp: bool = True) -> None:
+    """--arch (and --fp), as every command that starts a backend takes them; check_arch and
+    parse_fp check what was given."""
+    parser.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
+    if fp:
+        parser.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
+
+
 def check_arch(arch: str) -> str:
     """The --arch option as given, or UsageError (exit 2) naming the backends: every command
     checks it with this before it reads a scene or starts anything."""

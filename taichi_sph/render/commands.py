@@ -97,8 +97,7 @@ def add_parsers(subparsers) -> None:
     v.add_argument("scene", help="scene TOML file")
     v.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene key, e.g. --set plate.velocity=5 (repeatable)")
-    v.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
-    v.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
+    backend.add_options(v)
     v.add_argument("--max-frames", metavar="N", help="close after N frames (default: when the user quits)")
     v.add_argument("--screenshot", metavar="PNG", help="save the last frame shown to this PNG")
     _frame_arguments(v, movie=False)

@@ -86,13 +86,16 @@ def run_set(label: str, jobs: Sequence[cluster.Job], *, scheduler: str = "local"
     """Run `jobs` on `scheduler` (cluster.session: local, an address, slurm or pbs with
     cluster_config), `workers` at a time (None: default_workers; on slurm / pbs a worker per
     job), with the progress line `label`; their results in order. on_result(index, result) is
-    called in this thread as each ends. The one way sweep, study and hard-cases run their cases."""
+    called in this thread as each ends. The one way sweep, study, hard-cases and validate run
+    their cases."""
     if not jobs:
         return []
     progress = cluster.Progress(label, len(jobs))
     with cluster.session(scheduler, cluster.workers_for(scheduler, workers, len(jobs), default_workers),
                          cluster_config) as run:
-        cluster.announce(progress, run, len(jobs))
+        progress.say(f"{label}: {len(jobs)} case{'s' * (len(jobs) != 1)} on {run.description}", progress=True)
+        if run.dashboard:
+            progress.say(f"{label}: Dask dashboard at {run.dashboard}", progress=True)
         return cluster.run_jobs(run.client, jobs, progress, one_case_per_worker=run.one_case_per_worker,
                                 on_result=on_result)
 
@@ -225,7 +228,7 @@ def _plan(case: Case, out_dir: Path, extra_overrides: Sequence[str], redo: bool,
     return cluster.Job(case.stem, argv, str(out_dir / f"{case.stem}.log"), str(final), XDMF, cpu=arch == "cpu"), note
 
 
-def _case_result(case: Case, job: cluster.Job, result: cluster.JobResult, note: str) -> CaseResult:
+def _case_result(case: Case, job: cluster.Job, result: cluster.JobResult, note: str, label: str) -> CaseResult:
     final = Path(job.final)
     where = dict(worker=result.worker, host=result.host, kernel_cache=result.kernel_cache)
     if result.ok:
@@ -237,7 +240,7 @@ def _case_result(case: Case, job: cluster.Job, result: cluster.JobResult, note: 
     if reason:  # a blow-up: the file's reason, not the line that points at the file
         message = f"{cluster.exit_description(result.returncode)}: {reason}"
     if result.status == "interrupted":
-        message += " (resumable: run the sweep again)"
+        message += f" (resumable: run the {label} again)"
     return CaseResult(case, final, "failed", wall_time=_recorded_wall_time(kept), elapsed=result.elapsed,
                       returncode=result.returncode, message=message,
                       log=Path(job.log) if Path(job.log).exists() else None, step=step, kept=kept, **where)
@@ -290,7 +293,7 @@ def run_files(out_dir: str | Path, case_list: Sequence[Case], *, extra_overrides
 
     def ended(i: int, outcome: cluster.JobResult) -> None:
         k, job, note = todo[i]
-        done(k, _case_result(case_list[k], job, outcome, note))
+        done(k, _case_result(case_list[k], job, outcome, note, label))
 
     run_set(label, [job for _, job, _ in todo], scheduler=scheduler, workers=jobs,
             default_workers=default_jobs or os.cpu_count() or 1, cluster_config=cluster_config, on_result=ended)
@@ -342,9 +345,7 @@ def add_options(q, jobs_default: str, redo: str, fp: bool = True, keep_awake: bo
     """The options of a command that runs a set of cases: --arch (and --fp), --redo (rerun the
     cases whose `redo`), --jobs, --scheduler and --cluster-config (cluster.add_options; jobs_default
     in words) and --keep-awake."""
-    q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
-    if fp:
-        q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
+    backend.add_options(q, fp)
     q.add_argument("--redo", action="store_true", help=f"rerun cases whose {redo}")
     cluster.add_options(q, jobs_default)
     if keep_awake:

@@ -830,12 +830,5 @@ def _raise_on_sigterm():
         return None
 
 
-def announce(progress: Progress, run: Session, cases: int) -> None:
-    """The lines a study prints before its cases start: where they run, and the dashboard."""
-    progress.say(f"{progress.label}: {cases} case{'s' * (cases != 1)} on {run.description}", progress=True)
-    if run.dashboard:
-        progress.say(f"{progress.label}: Dask dashboard at {run.dashboard}", progress=True)
-
-
 if __name__ == "__main__":  # pragma: no cover - the process of a call_job
     sys.exit(main())

@@ -322,8 +322,7 @@ def add_parser(subparsers) -> None:
                         "ROOT/docs/*.md from the rows (studies/validate_docs.py)")
     q.add_argument("--from", dest="from_record", metavar="FILE",
                    help="run nothing: take the rows from FILE (a validation.json) for --docs")
-    q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
-    q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
+    backend.add_options(q)
     awake.add_option(q)
 
 
