@@ -1,4 +1,5 @@
-"""Run the cases of `sweep`, `study` and `hard-cases` on Dask: here, on a running cluster, or as SLURM / PBS jobs.
+"""Where a set of cases runs (studies/cases.py): on Dask, here, on a running cluster, or as SLURM / PBS jobs,
+or without Dask in a local pool.
 
 A case is a `Job`: a `python -m ...` command line that writes one result file (a run's HDF5
 file, or a study row as JSON). `session` makes the Dask client for a `--scheduler`:

@@ -1,8 +1,8 @@
 """Hard cases: scene variants that push the solver where it could fail, and what each measures.
 
 `taichi-sph hard-cases [--dx DX] [--only NAME ...] [--out DIR] [--jobs N] [--scheduler ...]`
-runs each in a process of its own on a Dask worker (cluster.py; one at a time by default, as
-the table reports wall times) and writes hard_cases.md and hard_cases.json. Each case is a
+runs each in a process of its own, on Dask or the local pool (cases.run_calls; one at a time by
+default, as the table reports wall times) and writes hard_cases.md and hard_cases.json. Each case is a
 shipped scene plus overrides, so any one can be rerun with `taichi-sph run SCENE --set ...`.
 The tests run the same cases at dx = 0.04 (tests/test_hard_cases.py, in the test's process:
 HardCase.run); the table in docs/hard-cases.md is this command at each scene's own resolution

@@ -2,11 +2,12 @@
 
 For each case, numerics preset (config.scene.PRESETS, `numerics.preset=P` added to the case's
 overrides), spacing dx, smoothing ratio h/dx and sound speed c0, one Simulation runs in a
-process of its own on a Dask worker (cluster.py; `--jobs 1` by default, one case at a time with
-all the cores, since the wall times are the study's result), and its wall time is taken without
+process of its own, on Dask or the local pool (cases.run_calls; `--jobs 1` by default, one case
+at a time with all the cores, since the wall times are the study's result), and its wall time is taken without
 the first step of each kernel variant (which compiles it; study.timed_wall). The presets run
 alternately at each dx, so that the two curves' timings are taken close together in time on a
-shared machine. Each run gives several measures (MEASURES), each with its discretisation error:
+shared machine. Each run gives several measures (analysis/run_measures.py: MEASURES), each with its
+discretisation error:
 
 - ``piston`` (scenes/piston2d.toml, V and c0 of the scene), against the first-order theory
   rho0 c0 V (1 + 2V/c0) (series.acoustic_theory):
