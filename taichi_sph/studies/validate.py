@@ -186,6 +186,15 @@ class Runner:
                                                                          message).__dict__)
 
 
+def runs_of(checks: Sequence[Check]) -> list[RunSpec]:
+    """Every run the checks read, once (two checks naming the same run share it), in their order."""
+    runs: dict[str, RunSpec] = {}
+    for c in checks:
+        for k in c.cases:
+            runs.setdefault(k.stem, k)
+    return list(runs.values())
+
+
 def evaluate(check: Check, runner: Runner) -> Row:
     row = Row(check)
     try:
@@ -287,19 +296,8 @@ def markdown(rows: list[Row], info: dict, runs: list[dict]) -> str:
 
 
 def _runs_table(checks: list[Check], runner: Runner) -> list[dict]:
-    seen, out = set(), []
-    for c in checks:
-        for k in c.cases:
-            if k.stem in seen:
-                continue
-            seen.add(k.stem)
-            scene, overrides = ((k.scene, list(k.settings)) if isinstance(k, SceneRun)
-                                else (hard_cases.CASES[k.case].scene,
-                                      hard_cases.CASES[k.case].overrides()
-                                      + ([f"resolution.dx={k.dx:g}"] if k.dx is not None else [])))
-            out.append(dict(run=k.stem, scene=str(scene), overrides=overrides, wall_s=runner.walls.get(k.stem, 0.0),
-                            kept=k.stem in runner.kept, failed=runner.failures.get(k.stem)))
-    return out
+    return [dict(run=k.stem, scene=str(k.scene), overrides=k.overrides(), wall_s=runner.walls.get(k.stem, 0.0),
+                 kept=k.stem in runner.kept, failed=runner.failures.get(k.stem)) for k in runs_of(checks)]
 
 
 # --------------------------------------------------------------------------- command line
@@ -381,7 +379,7 @@ def cmd_validate(args) -> int:
         raise UsageError(f"--out {out}: exists and is not a directory")
     for c in checks:  # every scene validated before anything runs
         for k in c.cases:
-            k.load_scene() if isinstance(k, SceneRun) else hard_cases.CASES[k.case].load(k.dx)
+            k.load_scene()
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     start = clock.perf_counter()
@@ -420,7 +418,7 @@ def cmd_validate(args) -> int:
 
         try:
             evaluate_ready()
-            runner.run(list(dict.fromkeys(k for c in checks for k in c.cases)), on_done=evaluate_ready)
+            runner.run(runs_of(checks), on_done=evaluate_ready)
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM while a case ran, or in a measure
             print(f"validate: interrupted after {len(rows)} of {len(checks)} rows"
                   + (f"; {out / 'validation.md'} holds them" if out is not None and rows else ""),

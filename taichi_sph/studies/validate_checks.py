@@ -103,14 +103,22 @@ class SceneRun(cases.Case):
 
 
 @dataclass(frozen=True)
-class HardCaseRun:
+class HardCaseRun(cases.Case):
     """A case of studies.hard_cases (its name) at spacing dx (None: its scene's)."""
 
     case: str
     dx: float | None = None
 
     @property
-    def stem(self) -> str:
+    def scene(self) -> str:
+        return hard_cases.CASES[self.case].scene
+
+    def overrides(self) -> list[str]:
+        return hard_cases.CASES[self.case].overrides() + ([f"resolution.dx={self.dx:g}"] if self.dx is not None else [])
+
+    @property
+    def name(self) -> str:
+        """hard_<case>[_dx<dx>]: its outcome's stem."""
         return f"hard_{self.case}" + (f"_dx{self.dx:g}" if self.dx is not None else "")
 
 
