@@ -25,15 +25,8 @@ CELL_CAPACITY = 48  # particles a cell of 2h holds (about 7 at rest in 2D, h = 1
 
 
 @ti.func
-def wendland_c2(q, a_d):
-    """W(q) = a_d (1 - q/2)^4 (2q + 1) for q = r/h < 2 (Wendland 1995)."""
-    t = 1.0 - 0.5 * q
-    return a_d * t * t * t * t * (2.0 * q + 1.0)
-
-
-@ti.func
 def wendland_c2_f(q, a_d, h):
-    """F(q) with grad_i W_ij = F(q) x_ij: F = -5 a_d (1 - q/2)^3 / h^2."""
+    """Wendland C2's F(q) with grad_i W_ij = F(q) x_ij: F = -5 a_d (1 - q/2)^3 / h^2 (Wendland 1995)."""
     t = 1.0 - 0.5 * q
     return -5.0 * a_d * t * t * t / (h * h)
 
