@@ -189,7 +189,7 @@ def test_the_installed_package_is_the_wheel_not_the_checkout(installed):
     assert found["editable"] == []  # the .venv's editable finder was not loaded
     assert Path(found["taichi"]).resolve().is_relative_to(Path(sysconfig.get_path("purelib")).resolve())
     assert found["names"] == sorted(p.stem for p in (installed.source / "scenes").glob("*.toml"))
-    tables = installed.source / "taichi_sph" / "studies" / "reference"
+    tables = installed.source / "taichi_sph" / "analysis" / "reference"
     assert found["tables"] == sorted(p.name for p in tables.glob("*.csv")) and len(found["tables"]) >= 3
 
 
