@@ -396,40 +396,35 @@ def cushion_mean_log_ratio(shape: str = "strip") -> Callable[[], float]:
 
 
 def _add_cushion(rows: list[Check]) -> None:
-    """The lumped cushion over the seed's matrix against the experiment (no run: numpy, seconds)."""
+    """The lumped cushion over the seed's matrix against the experiment (no run: numpy, seconds):
+    the 2D strip of the scene's plate (its state at the peak recorded too), then the experiment's
+    plate, a square of the same side (docs/air.md, the lumped cushion)."""
     reference = load_reference()
-    claim = "docs/air.md, the lumped cushion (goal +-30 %, the air model's)"
-    for case in sweep.matrix_cases():
-        v, a = case.velocity, case.aeration
-        rows.append(Check(matrix_row("cushion", v, a, None, "P2 peak (bar)"), "full", (),
-                          cushion_measure(v, a, "peak_bar"), None, "docs/air.md, the lumped cushion", unit="bar"))
-        rows.append(Check(matrix_row("cushion", v, a, None, "gap at the peak (um)"), "full", (),
-                          cushion_measure(v, a, "gap_um"), None, "docs/air.md, the lumped cushion", unit="um"))
-        rows.append(Check(matrix_row("cushion", v, a, None, "peak after the nominal contact h0 / V (ms)"), "full", (),
-                          cushion_measure(v, a, "delay_ms"), None, "docs/air.md, the lumped cushion", unit="ms"))
-        experiment = reference.peak(a, v, matrix.ACOUSTIC_PROBE)
-        if experiment is not None and experiment.experiment_bar is not None:
-            rows.append(Check(matrix_row("cushion", v, a, None, "P2 peak / experiment"), "full", (),
-                              cushion_measure(v, a, "ratio"), PEAK_GOAL, claim))
-        if same_aeration(a, 0.0):
-            rows.append(Check(matrix_row("cushion", v, a, None, "P2 impulse / experiment"), "full", (),
-                              cushion_measure(v, a, "impulse_ratio"), IMPULSE_GOAL,
-                              "docs/air.md, the lumped cushion (goal +-20 %)"))
-    rows.append(Check(mean_log_ratio_row("cushion"), "full", (), cushion_mean_log_ratio(), AtMost(MEAN_LOG_GOAL),
-                      "README, Results at a glance; docs/air.md (goal 0.15)"))
-    # the experiment's plate: a square of the same side (docs/air.md, the lumped cushion)
-    claim = "docs/air.md, the lumped cushion, the square plate"
-    for case in sweep.matrix_cases():
-        v, a = case.velocity, case.aeration
-        experiment = reference.peak(a, v, matrix.ACOUSTIC_PROBE)
-        if experiment is not None and experiment.experiment_bar is not None:
-            rows.append(Check(matrix_row("cushion-square", v, a, None, "P2 peak / experiment"), "full", (),
-                              cushion_measure(v, a, "ratio", "square"), PEAK_GOAL, claim))
-        if same_aeration(a, 0.0):
-            rows.append(Check(matrix_row("cushion-square", v, a, None, "P2 impulse / experiment"), "full", (),
-                              cushion_measure(v, a, "impulse_ratio", "square"), IMPULSE_GOAL, claim))
-    rows.append(Check(mean_log_ratio_row("cushion-square"), "full", (), cushion_mean_log_ratio("square"),
-                      AtMost(MEAN_LOG_GOAL), claim))
+    for shape, model in (("strip", "cushion"), ("square", "cushion-square")):
+        if shape == "strip":
+            claims = ("docs/air.md, the lumped cushion (goal +-30 %, the air model's)",
+                      "docs/air.md, the lumped cushion (goal +-20 %)",
+                      "README, Results at a glance; docs/air.md (goal 0.15)")
+        else:
+            claims = ("docs/air.md, the lumped cushion, the square plate",) * 3
+        for case in sweep.matrix_cases():
+            v, a = case.velocity, case.aeration
+            if shape == "strip":
+                for what, field_name, unit in (("P2 peak (bar)", "peak_bar", "bar"),
+                                               ("gap at the peak (um)", "gap_um", "um"),
+                                               ("peak after the nominal contact h0 / V (ms)", "delay_ms", "ms")):
+                    rows.append(Check(matrix_row(model, v, a, None, what), "full", (),
+                                      cushion_measure(v, a, field_name), None, "docs/air.md, the lumped cushion",
+                                      unit=unit))
+            experiment = reference.peak(a, v, matrix.ACOUSTIC_PROBE)
+            if experiment is not None and experiment.experiment_bar is not None:
+                rows.append(Check(matrix_row(model, v, a, None, "P2 peak / experiment"), "full", (),
+                                  cushion_measure(v, a, "ratio", shape), PEAK_GOAL, claims[0]))
+            if same_aeration(a, 0.0):
+                rows.append(Check(matrix_row(model, v, a, None, "P2 impulse / experiment"), "full", (),
+                                  cushion_measure(v, a, "impulse_ratio", shape), IMPULSE_GOAL, claims[1]))
+        rows.append(Check(mean_log_ratio_row(model), "full", (), cushion_mean_log_ratio(shape), AtMost(MEAN_LOG_GOAL),
+                          claims[2]))
 
 
 def builtin_checks() -> list[Check]:
