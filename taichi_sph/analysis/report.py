@@ -192,7 +192,7 @@ def dambreak_lines(d: dambreak.DamBreak) -> list[str]:
     return lines
 
 
-# Figures in matrix-report's style (studies/plots.py: Agg figures, 120 dpi, the run in blue
+# Figures in matrix-report's style (analysis/matrix_figures.py: Agg figures, 120 dpi, the run in blue
 # circles, the experiment in grey squares); repeated here because this layer cannot import it.
 DPI = 120
 FRONT_SIZE = (7.0, 4.0)  # inches
