@@ -304,13 +304,14 @@ def run_files(out_dir: str | Path, case_list: Sequence[Case], *, extra_overrides
 
 
 def run_calls(label: str, calls: Sequence[tuple[str, str, dict]], folder: Path, *, redo: bool = False,
-              cpu: bool = True, failed: Callable[[int, str], dict],
-              on_row: Callable[[int, dict, bool], None] | None = None, **where) -> list[dict]:
+              cpu: bool = True, failed: Callable[[int, cluster.JobResult], dict | None],
+              on_row: Callable[[int, dict, bool], None] | None = None, **where) -> list[dict | None]:
     """Run each (name, "module:function", kwargs) of `calls` in a process of its own
     (cluster.call_job), its result kept in folder/<name>.json with its log beside it; the
     results in order. A result kept there from an earlier call with the same kwargs is taken as
-    it is (unless redo); a call that fails gives failed(index, message). on_row(index, result,
-    kept) is called as each is found (kept True) or made. `where`: run_set's scheduler, workers,
+    it is (unless redo); a call that returns none (it failed, or was interrupted) gives
+    failed(index, its JobResult), None for no result at all. on_row(index, result, kept) is
+    called as each is found (kept True) or made. `where`: run_set's scheduler, workers,
     default_workers and cluster_config."""
     folder.mkdir(parents=True, exist_ok=True)
     rows: list[dict | None] = [None] * len(calls)
@@ -331,8 +332,10 @@ def run_calls(label: str, calls: Sequence[tuple[str, str, dict]], folder: Path, 
 
     def ended(i: int, result: cluster.JobResult) -> None:
         k, job, kwargs = todo[i]
-        stored = cluster.stored_result(Path(job.final), kwargs) if result.ok else None
-        add(k, stored if stored is not None else failed(k, result.message or "no result written"), False)
+        row = cluster.stored_result(Path(job.final), kwargs) if result.ok else None
+        row = row if row is not None else failed(k, result)
+        if row is not None:
+            add(k, row, False)
 
     run_set(label, [job for _, job, _ in todo], on_result=ended, **where)
     return rows

@@ -312,7 +312,8 @@ def run_cases(names: list[str], dx: float | None, out: Path, *, arch: str = "cpu
     calls = [(name, "taichi_sph.studies.hard_cases:case_outcome", dict(name=name, dx=dx, arch=arch,
                                                                        keep_awake=keep_awake)) for name in names]
     cases.run_calls("hard-cases", calls, out / CASES_DIR, redo=redo, cpu=arch == "cpu",
-                    failed=lambda k, message: did_not_run(names[k], dx, message).__dict__, on_row=add,
+                    failed=lambda k, r: did_not_run(names[k], dx, r.message or "no outcome written").__dict__,
+                    on_row=add,
                     scheduler=scheduler, workers=jobs, cluster_config=cluster_config)
     return outcomes
 

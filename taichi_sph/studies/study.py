@@ -258,7 +258,7 @@ def run_study(specs: list[CaseSpec], extra: list[str] = (), on_row=None, *, out_
               dict(spec=asdict(spec), extra=extra, arch=arch, fp=int(fp), keep_awake=keep_awake,
                    plate_reference=reference)) for spec in specs]
     return cases.run_calls("study", calls, Path(out_dir) / CASES_DIR, redo=redo, cpu=arch == "cpu",
-                           failed=lambda k, message: _failed_row(specs[k], extra, reference, message),
+                           failed=lambda k, r: _failed_row(specs[k], extra, reference, r.message or "no row written"),
                            on_row=None if on_row is None else lambda k, row, kept: on_row(row, kept),
                            scheduler=scheduler, workers=jobs, cluster_config=cluster_config)
 

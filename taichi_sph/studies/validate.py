@@ -55,7 +55,7 @@ from taichi_sph.analysis.tables import markdown_table
 from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
 from taichi_sph.io.hdf5 import read_run
 from taichi_sph.platform import awake, backend
-from taichi_sph.studies import cases, hard_cases
+from taichi_sph.studies import cases, cluster, hard_cases
 from taichi_sph.studies.validate_checks import (  # noqa: F401 (re-exported, for rows added elsewhere)
     AtLeast,
     AtMost,
@@ -156,6 +156,8 @@ class Runner:
         hard_runs = [r for r in runs if isinstance(r, HardCaseRun) and not self.done(r)]
 
         def scene_done(r: cases.CaseResult) -> None:
+            if r.returncode == EXIT_INTERRUPTED:  # stopped, not made: it resumes when validate runs again
+                return
             stem, kept = r.case.stem, r.status == "skipped"
             # a kept file's wall time is its run loop's, as the file records it (no compilation)
             self.walls[stem] = (math.nan if r.wall_time is None else r.wall_time) if kept else r.elapsed
@@ -181,9 +183,14 @@ class Runner:
         calls = [(r.stem, "taichi_sph.studies.hard_cases:case_outcome",
                   dict(name=r.case, dx=r.dx, arch=self.arch, keep_awake=self.keep_awake, fp=self.fp))
                  for r in hard_runs]
-        cases.run_calls("validate", calls, self.folder, cpu=self.arch == "cpu", on_row=hard_done,
-                        failed=lambda k, message: hard_cases.did_not_run(hard_runs[k].case, hard_runs[k].dx,
-                                                                         message).__dict__)
+
+        def hard_failed(k: int, r: cluster.JobResult) -> dict | None:
+            if r.status == "interrupted":  # stopped, not made: it runs again when validate does
+                return None
+            message = r.message or "no outcome written"
+            return hard_cases.did_not_run(hard_runs[k].case, hard_runs[k].dx, message).__dict__
+
+        cases.run_calls("validate", calls, self.folder, cpu=self.arch == "cpu", on_row=hard_done, failed=hard_failed)
 
 
 def runs_of(checks: Sequence[Check]) -> list[RunSpec]:
