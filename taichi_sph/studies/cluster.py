@@ -1,4 +1,5 @@
-"""Run the cases of `sweep`, `study` and `hard-cases` on Dask: here, on a running cluster, or as SLURM / PBS jobs.
+"""Where a set of cases runs (studies/cases.py): on Dask, here, on a running cluster, or as SLURM / PBS jobs,
+or without Dask in a local pool.
 
 A case is a `Job`: a `python -m ...` command line that writes one result file (a run's HDF5
 file, or a study row as JSON). `session` makes the Dask client for a `--scheduler`:
@@ -828,13 +829,6 @@ def _raise_on_sigterm():
         return signal.signal(signal.SIGTERM, _interrupt)
     except ValueError:
         return None
-
-
-def announce(progress: Progress, run: Session, cases: int) -> None:
-    """The lines a study prints before its cases start: where they run, and the dashboard."""
-    progress.say(f"{progress.label}: {cases} case{'s' * (cases != 1)} on {run.description}", progress=True)
-    if run.dashboard:
-        progress.say(f"{progress.label}: Dask dashboard at {run.dashboard}", progress=True)
 
 
 if __name__ == "__main__":  # pragma: no cover - the process of a call_job

@@ -1,8 +1,8 @@
 """Hard cases: scene variants that push the solver where it could fail, and what each measures.
 
 `taichi-sph hard-cases [--dx DX] [--only NAME ...] [--out DIR] [--jobs N] [--scheduler ...]`
-runs each in a process of its own on a Dask worker (cluster.py; one at a time by default, as
-the table reports wall times) and writes hard_cases.md and hard_cases.json. Each case is a
+runs each in a process of its own, on Dask or the local pool (cases.run_calls; one at a time by
+default, as the table reports wall times) and writes hard_cases.md and hard_cases.json. Each case is a
 shipped scene plus overrides, so any one can be rerun with `taichi-sph run SCENE --set ...`.
 The tests run the same cases at dx = 0.04 (tests/test_hard_cases.py, in the test's process:
 HardCase.run); the table in docs/hard-cases.md is this command at each scene's own resolution
@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from taichi_sph.analysis import series
+from taichi_sph.analysis.tables import markdown_table
 from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
 from taichi_sph.platform import awake, backend
-from taichi_sph.studies import cases, cluster
-from taichi_sph.studies.tables import markdown_table
+from taichi_sph.studies import cases
 
 
 @dataclass
@@ -282,13 +282,13 @@ def markdown(outcomes: list[Outcome]) -> str:
 CASES_DIR = "cases"  # DIR/cases: each case's outcome (JSON) and log
 
 
-def case_outcome(name: str, dx: float | None, arch: str, keep_awake: str) -> dict:
+def case_outcome(name: str, dx: float | None, arch: str, keep_awake: str, fp: int = 32) -> dict:
     """One case in this process (the process of its cluster.call_job): the backend, then its run."""
-    awake.start_backend(arch, 32, keep_awake)
+    awake.start_backend(arch, fp, keep_awake)
     return CASES[name].run(dx).__dict__
 
 
-def _did_not_run(name: str, dx: float | None, message: str) -> Outcome:
+def did_not_run(name: str, dx: float | None, message: str) -> Outcome:
     case = CASES[name]
     status = f"failed: {message}"
     return Outcome(name, case.overrides(), case.load(dx).resolution.dx, status, 0, 0.0, summary=status)
@@ -297,42 +297,24 @@ def _did_not_run(name: str, dx: float | None, message: str) -> Outcome:
 def run_cases(names: list[str], dx: float | None, out: Path, *, arch: str = "cpu", keep_awake: str = "off",
               scheduler: str = "local", jobs: int | None = None, cluster_config: str | Path | None = None,
               redo: bool = False, on_outcome=None) -> list[Outcome]:
-    """Run the cases `names`, each in its own process on `scheduler` (cluster.session), `jobs`
+    """Run the cases `names`, each in its own process on `scheduler` (cases.run_calls), `jobs`
     at a time (default 1; on slurm / pbs a worker per case); their outcomes in the order of
     `names`. An outcome kept in out/cases from an earlier run with the same inputs is taken as it
     is (unless redo). on_outcome(outcomes so far, the new one, kept) is called as each is made
     (kept False) or found (kept True)."""
-    folder = out / CASES_DIR
-    folder.mkdir(parents=True, exist_ok=True)
     outcomes: list[Outcome | None] = [None] * len(names)
-    todo = []
 
-    def add(k: int, outcome: Outcome, kept: bool = False) -> None:
-        outcomes[k] = outcome
+    def add(k: int, row: dict, kept: bool) -> None:
+        outcomes[k] = Outcome(**row)
         if on_outcome is not None:
-            on_outcome([o for o in outcomes if o is not None], outcome, kept)
+            on_outcome([o for o in outcomes if o is not None], outcomes[k], kept)
 
-    for k, name in enumerate(names):
-        inputs = dict(name=name, dx=dx, arch=arch, keep_awake=keep_awake)
-        job = cluster.call_job(name, "taichi_sph.studies.hard_cases:case_outcome", inputs, folder, cpu=arch == "cpu")
-        stored = None if redo else cluster.stored_result(Path(job.final), inputs)
-        if stored is not None:
-            add(k, Outcome(**stored), kept=True)
-        else:
-            todo.append((k, job, inputs))
-    if todo:
-        progress = cluster.Progress("hard-cases", len(todo))
-
-        def ended(i: int, result: cluster.JobResult) -> None:
-            k, job, inputs = todo[i]
-            stored = cluster.stored_result(Path(job.final), inputs) if result.ok else None
-            add(k, Outcome(**stored) if stored is not None
-                else _did_not_run(names[k], dx, result.message or "no outcome written"))
-
-        with cluster.session(scheduler, cluster.workers_for(scheduler, jobs, len(todo), 1), cluster_config) as run:
-            cluster.announce(progress, run, len(todo))
-            cluster.run_jobs(run.client, [job for _, job, _ in todo], progress,
-                             one_case_per_worker=run.one_case_per_worker, on_result=ended)
+    calls = [(name, "taichi_sph.studies.hard_cases:case_outcome", dict(name=name, dx=dx, arch=arch,
+                                                                       keep_awake=keep_awake)) for name in names]
+    cases.run_calls("hard-cases", calls, out / CASES_DIR, redo=redo, cpu=arch == "cpu",
+                    failed=lambda k, r: did_not_run(names[k], dx, r.message or "no outcome written").__dict__,
+                    on_row=add,
+                    scheduler=scheduler, workers=jobs, cluster_config=cluster_config)
     return outcomes
 
 
@@ -341,10 +323,8 @@ def add_parser(subparsers) -> None:
     q.add_argument("--dx", type=float, default=None, help="particle spacing for every case (default: each scene's)")
     q.add_argument("--only", nargs="+", metavar="NAME", help=f"run only these: {', '.join(CASES)}")
     q.add_argument("--out", default="renders/hard_cases", help="folder for hard_cases.md and .json")
-    q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
-    q.add_argument("--redo", action="store_true", help="rerun cases whose outcome is already in DIR/cases")
-    cluster.add_options(q, "1, as the table reports each case's wall time")
-    awake.add_option(q)
+    cases.add_options(q, "1, as the table reports each case's wall time", redo="outcome is already in DIR/cases",
+                      fp=False)
 
 
 def cmd_hard_cases(args) -> int:
@@ -354,9 +334,7 @@ def cmd_hard_cases(args) -> int:
         raise UsageError(f"--only {' '.join(unknown)}: unknown case; expected some of {', '.join(CASES)}")
     if args.dx is not None and not args.dx > 0:
         raise UsageError(f"--dx {args.dx}: expected a positive spacing in metres")
-    backend.check_arch(args.arch)
-    awake.check_mode(args.keep_awake)
-    cluster.check_options(args)
+    cases.check_options(args)
     for n in names:
         CASES[n].load(args.dx)  # every scene variant validated before anything runs
     out = Path(args.out)

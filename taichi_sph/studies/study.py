@@ -2,11 +2,12 @@
 
 For each case, numerics preset (config.scene.PRESETS, `numerics.preset=P` added to the case's
 overrides), spacing dx, smoothing ratio h/dx and sound speed c0, one Simulation runs in a
-process of its own on a Dask worker (cluster.py; `--jobs 1` by default, one case at a time with
-all the cores, since the wall times are the study's result), and its wall time is taken without
+process of its own, on Dask or the local pool (cases.run_calls; `--jobs 1` by default, one case
+at a time with all the cores, since the wall times are the study's result), and its wall time is taken without
 the first step of each kernel variant (which compiles it; study.timed_wall). The presets run
 alternately at each dx, so that the two curves' timings are taken close together in time on a
-shared machine. Each run gives several measures (MEASURES), each with its discretisation error:
+shared machine. Each run gives several measures (analysis/run_measures.py: MEASURES), each with its
+discretisation error:
 
 - ``piston`` (scenes/piston2d.toml, V and c0 of the scene), against the first-order theory
   rho0 c0 V (1 + 2V/c0) (series.acoustic_theory):
@@ -29,11 +30,10 @@ OUT_DIR/study.md (the rows, the extrapolations and which preset dominates) and O
 dx). Each run's row is kept in OUT_DIR/cases/<stem>.json (with its log beside it), so a rerun
 with the same options takes the rows already made and runs only the others (--redo runs them all).
 
-This module runs the cases (run_study: each run_case in a process of its own, case_row) and
-holds the command (its options, add_parser and cmd_study). The rest is in three modules beside
-it, whose names it re-exports: study_cases.py (the cases, CaseSpec, MEASURES and how each is
-measured), study_bookkeeping.py (spread, richardson, measure_rows, dominance, timed_wall) and
-study_report.py (study.csv, study.md, study.png).
+This module holds the cases (CaseSpec, the scenes' overrides), how each run is measured from
+its probe series (measure), running them (run_study: each run_case in a process of its own,
+case_row) and the command (add_parser, cmd_study). From the run rows to the table and its
+outputs (study.csv, study.md, study.png) is studies/study_report.py's.
 """
 
 from __future__ import annotations
@@ -41,76 +41,133 @@ from __future__ import annotations
 import math
 import sys
 import time as clock
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from taichi_sph.analysis import series
-from taichi_sph.config.scene import PRESETS
-from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
-from taichi_sph.platform import awake, backend
-from taichi_sph.studies import cluster
-from taichi_sph.studies.study_bookkeeping import (
-    CONVERGED,
-    Extrapolation,
-    dominance,
-    dominated,
-    extrapolations,
-    measure_rows,
-    richardson,
-    spread,
-    timed_wall,
-)
-from taichi_sph.studies.study_cases import (
-    CASES,
-    EXTRAPOLATED,
+from taichi_sph.analysis.reference_tables import load_reference
+from taichi_sph.analysis.run_measures import (
     FRONT_ARRIVAL,
     MEASURES,
-    PEAK,
     PISTON_FROM,
     PISTON_FRONT_PROBES,
     PISTON_PROBE,
-    PLATE_END,
-    PLATE_EXPERIMENT_BAR,
     PLATE_PROBE,
-    PLATE_VELOCITY,
-    SCENES,
-    CaseSpec,
-    front_peak,
     measure,
-    overrides_for,
-    piston_height,
-    piston_value,
-    plate_reference_pa,
-    plate_value,
 )
-from taichi_sph.studies.study_report import (
-    COLUMNS,
-    PANELS,
-    PRESET_COLOURS,
-    markdown,
-    plot,
-    write_csv,
-    write_outputs,
-)
+from taichi_sph.config.scene import PRESETS
+from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
+from taichi_sph.platform import awake
+from taichi_sph.studies import cases
+from taichi_sph.studies.study_report import measure_rows, write_outputs
+from taichi_sph.units import PA_PER_BAR
 
-# the names of study_cases, study_bookkeeping and study_report that other modules and the tests
-# take from here, beside this module's own
-__all__ = [
-    "CASES", "SCENES", "PLATE_VELOCITY", "PLATE_END", "PLATE_PROBE", "PLATE_EXPERIMENT_BAR", "PISTON_PROBE",
-    "PISTON_FRONT_PROBES", "PISTON_FROM", "FRONT_ARRIVAL", "PEAK", "MEASURES", "EXTRAPOLATED", "CaseSpec",
-    "overrides_for", "piston_height", "piston_value", "front_peak", "plate_value", "measure", "plate_reference_pa",
-    "CONVERGED", "Extrapolation", "spread", "richardson", "measure_rows", "extrapolations", "dominated",
-    "dominance", "timed_wall",
-    "COLUMNS", "PANELS", "PRESET_COLOURS", "write_csv", "markdown", "plot", "write_outputs",
-    "CASES_DIR", "run_case", "case_row", "run_study", "specs_from_args", "add_parser", "study_notes", "cmd_study",
-]
-
+CASES = ("piston", "plate")
 CASES_DIR = "cases"  # OUT_DIR/cases: a JSON row and a log per run
+SCENES = {"piston": "piston2d", "plate": "plate2d"}
+PLATE_VELOCITY = 4.0  # m/s
+PLATE_END = 0.002  # s: the impact, before the floor's echo and the cavitation
+PLATE_EXPERIMENT_BAR = 16.98  # FROTH P2 peak at V = 4 m/s, pure water (seed Table 1)
+def plate_reference_pa() -> tuple[float, str]:
+    """The experiment's P2 peak at V = 4 m/s, pure water (Pa), and where it came from."""
+    try:
+        tables = load_reference()
+        row = tables.peak(0.0, PLATE_VELOCITY, PLATE_PROBE)
+        if row is not None and row.experiment_bar:
+            return row.experiment_bar * PA_PER_BAR, str(tables.directory)
+    except (OSError, ValueError):  # ReferenceDataError is a ValueError
+        pass
+    return PLATE_EXPERIMENT_BAR * PA_PER_BAR, "built-in value (reference tables not found)"
+
+
+@dataclass
+class CaseSpec(cases.Case):
+    """One run of the study: `case` (piston or plate, its scene SCENES[case]) at spacing dx
+    with the numerics `preset`."""
+
+    case: str
+    dx: float
+    h_over_dx: float | None  # None: the scene's
+    c0: float | None  # None: the scene's
+    end: float | None  # None: the case's default
+    preset: str = "seed"
+
+    @property
+    def name(self) -> str:
+        return self.case
+
+    @property
+    def scene(self) -> str:
+        return SCENES[self.case]
+
+    @property
+    def stem(self) -> str:
+        """The stem of the run's row and log: piston_seed_dx0.04, plate_accurate_dx0.02_h2_c01480, ..."""
+        parts = [f"{self.case}_{self.preset}_dx{self.dx:g}"]
+        parts += [f"{label}{value:g}" for label, value in (("h", self.h_over_dx), ("c0", self.c0), ("end", self.end))
+                  if value is not None]
+        return "_".join(parts)
+
+    def overrides(self) -> list[str]:
+        out = [f"numerics.preset={self.preset}", f"resolution.dx={self.dx!r}"]
+        if self.case == "plate":
+            out += [f"plate.velocity={PLATE_VELOCITY!r}", "fluid.aeration=0.0",
+                    f"time.end={self.end if self.end is not None else PLATE_END!r}"]
+        elif self.end is not None:
+            out.append(f"time.end={self.end!r}")
+        if self.h_over_dx is not None:
+            out.append(f"resolution.h_over_dx={self.h_over_dx!r}")
+        if self.c0 is not None:
+            out.append(f"fluid.c0={self.c0!r}")
+        if self.case == "piston":
+            height = piston_height(self)
+            if height is not None:
+                out.append(f"tank.height={height!r}")
+        return out
+
+
+def piston_height(spec: CaseSpec) -> float | None:
+    """A taller tank where the piston scene's (1.1 m) leaves no kernel support above the
+    plate at this dx (dx = 0.04 needs 1.14 m); None where the scene's is enough. Gravity is
+    off in the piston scene and the plate spans the tank, so the air above is inert."""
+    from taichi_sph.config.tomlcompat import tomllib
+
+    raw = tomllib.loads(spec.scene_path().read_text())
+    h_over_dx = spec.h_over_dx if spec.h_over_dx is not None else raw.get("resolution", {}).get("h_over_dx", 1.3)
+    plate = raw.get("plate", {})
+    top = raw["tank"]["water_depth"] + plate.get("gap", 0.0) + plate.get("thickness", 0.0)
+    need = top + 2 * h_over_dx * spec.dx + spec.dx
+    return math.ceil(need * 100) / 100 if need >= raw["tank"]["height"] else None
+
+
+def timed_wall(durations: list[float], kinds: list) -> tuple[float, float]:
+    """Wall time of a run without kernel compilation, and the compilation time.
+
+    The step compiles on its first use of each variant (kinds[i]: which variant step i was,
+    e.g. with or without the Shepard filter). Each such first step is replaced by the median
+    of the other steps of its kind (of all other steps where it is the only one of its kind;
+    left out where it is the only step). compile_s is what the replacement removed."""
+    if len(durations) != len(kinds):
+        raise ValueError(f"durations and kinds differ in length ({len(durations)} and {len(kinds)})")
+    first: dict = {}
+    for i, k in enumerate(kinds):
+        first.setdefault(k, i)
+    compiled = set(first.values())
+    rest = [d for i, d in enumerate(durations) if i not in compiled]
+    wall, compile_s = float(sum(rest)), 0.0
+    for k, i in first.items():
+        same = [d for j, d in enumerate(durations) if kinds[j] == k and j not in compiled]
+        pool = same or rest
+        stand_in = float(np.median(pool)) if pool else 0.0
+        wall += stand_in
+        compile_s += durations[i] - stand_in
+    return wall, compile_s
 
 
 # --------------------------------------------------------------------------- running
+
 
 
 def _probes_needed(case: str) -> tuple[str, ...]:
@@ -190,59 +247,23 @@ def run_study(specs: list[CaseSpec], extra: list[str] = (), on_row=None, *, out_
               arch: str = "cpu", fp: int = 32, keep_awake: str = "off", scheduler: str = "local",
               jobs: int | None = None,
               cluster_config: str | Path | None = None, redo: bool = False) -> list[dict]:
-    """Run every spec, each in its own process on `scheduler` (cluster.session), `jobs` at a
+    """Run every spec, each in its own process on `scheduler` (cases.run_calls), `jobs` at a
     time (default 1; on slurm / pbs a worker per case); the run rows (run_case) in spec order.
     A row kept in out_dir/cases from an earlier run with the same inputs is taken as it is
     (unless redo). on_row(row, kept) is called as each row is made (kept False) or found
     (kept True). measure_rows turns the run rows into the study's table."""
     extra = list(extra)
     reference = plate_reference_pa()[0] if any(sp.case == "plate" for sp in specs) else None
-    folder = Path(out_dir) / CASES_DIR
-    folder.mkdir(parents=True, exist_ok=True)
-    rows: list[dict | None] = [None] * len(specs)
-    todo = []
-    for k, spec in enumerate(specs):
-        inputs = dict(spec=asdict(spec), extra=extra, arch=arch, fp=int(fp), keep_awake=keep_awake,
-                      plate_reference=reference)
-        job = cluster.call_job(spec.stem, "taichi_sph.studies.study:case_row", inputs, folder, cpu=arch == "cpu")
-        stored = None if redo else cluster.stored_result(Path(job.final), inputs)
-        if stored is not None:
-            rows[k] = stored
-            if on_row is not None:
-                on_row(stored, True)
-        else:
-            todo.append((k, job, inputs))
-    if todo:
-        progress = cluster.Progress("study", len(todo))
-
-        def ended(i: int, result: cluster.JobResult) -> None:
-            k, job, inputs = todo[i]
-            row = cluster.stored_result(Path(job.final), inputs) if result.ok else None
-            rows[k] = row if row is not None else _failed_row(specs[k], extra, reference,
-                                                               result.message or "no row written")
-            if on_row is not None:
-                on_row(rows[k], False)
-
-        with cluster.session(scheduler, cluster.workers_for(scheduler, jobs, len(todo), 1), cluster_config) as run:
-            cluster.announce(progress, run, len(todo))
-            cluster.run_jobs(run.client, [job for _, job, _ in todo], progress,
-                             one_case_per_worker=run.one_case_per_worker, on_result=ended)
-    return rows
+    calls = [(spec.stem, "taichi_sph.studies.study:case_row",
+              dict(spec=asdict(spec), extra=extra, arch=arch, fp=int(fp), keep_awake=keep_awake,
+                   plate_reference=reference)) for spec in specs]
+    return cases.run_calls("study", calls, Path(out_dir) / CASES_DIR, redo=redo, cpu=arch == "cpu",
+                           failed=lambda k, r: _failed_row(specs[k], extra, reference, r.message or "no row written"),
+                           on_row=None if on_row is None else lambda k, row, kept: on_row(row, kept),
+                           scheduler=scheduler, workers=jobs, cluster_config=cluster_config)
 
 
 # --------------------------------------------------------------------------- command line
-
-
-def _number_list(option: str, text: str, positive: bool = True) -> list[float]:
-    try:
-        values = [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise UsageError(f"{option} {text}: expected numbers separated by commas, e.g. 0.04,0.02") from None
-    if not values or not all(math.isfinite(v) for v in values):
-        raise UsageError(f"{option} {text}: expected numbers separated by commas, e.g. 0.04,0.02")
-    if positive and any(v <= 0 for v in values):
-        raise UsageError(f"{option} {text}: expected positive values")
-    return values
 
 
 def _names(option: str, text: str, allowed) -> list[str]:
@@ -257,15 +278,15 @@ def specs_from_args(args) -> list[CaseSpec]:
     """Validate the options; the runs in order: case, then h/dx, then c0, then dx coarse to
     fine, then the presets (alternating at each dx, so that both curves are timed under the
     same load)."""
-    dxs = sorted(set(_number_list("--dx", args.dx)), reverse=True)
+    dxs = sorted(set(cases.number_list("--dx", args.dx, "0.04,0.02", positive=True)), reverse=True)
     names = _names("--cases", args.cases, CASES)
     presets = _names("--presets", getattr(args, "presets", ",".join(PRESETS)), tuple(PRESETS))
     chosen = [s for s in args.set if s.split("=", 1)[0].strip() == "numerics.preset"]
     if chosen:
         raise UsageError(f"--set {chosen[0]}: the study runs each preset of --presets (default "
                          f"{','.join(PRESETS)}); choose them there")
-    hs = _number_list("--h-over-dx", args.h_over_dx) if args.h_over_dx else [None]
-    c0s = _number_list("--c0", args.c0) if args.c0 else [None]
+    hs = cases.number_list("--h-over-dx", args.h_over_dx, "0.04,0.02", positive=True) if args.h_over_dx else [None]
+    c0s = cases.number_list("--c0", args.c0, "0.04,0.02", positive=True) if args.c0 else [None]
     end = getattr(args, "end", None)
     if end is not None and not (math.isfinite(end) and end > 0):
         raise UsageError(f"--end {end}: expected a positive time in seconds")
@@ -289,11 +310,7 @@ def add_parser(subparsers) -> None:
                    help="end time (s) for every case (default: piston the scene's, plate 0.002)")
     q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene key in every run (repeatable; it wins over the preset's keys)")
-    q.add_argument("--arch", default="cpu", help="cpu | cuda | vulkan | metal | gpu (default cpu)")
-    q.add_argument("--fp", default="32", help="float precision: 32 or 64 (default 32)")
-    q.add_argument("--redo", action="store_true", help="rerun cases whose row is already in OUT_DIR/cases")
-    cluster.add_options(q, "1, so that no two timed cases share the cores")
-    awake.add_option(q)
+    cases.add_options(q, "1, so that no two timed cases share the cores", redo="row is already in OUT_DIR/cases")
 
 
 def study_notes(rows: list[dict], arch: str, fp: str, jobs: int | None) -> list[str]:
@@ -317,10 +334,7 @@ def study_notes(rows: list[dict], arch: str, fp: str, jobs: int | None) -> list[
 
 
 def cmd_study(args) -> int:
-    backend.parse_fp(args.fp)
-    backend.check_arch(args.arch)
-    awake.check_mode(args.keep_awake)
-    cluster.check_options(args)
+    cases.check_options(args)
     specs = specs_from_args(args)
     out_dir = Path(args.out_dir)
     if out_dir.exists() and not out_dir.is_dir():
