@@ -20,7 +20,7 @@ from taichi_sph.analysis import gas_piston
 from taichi_sph.config import scene
 from taichi_sph.errors import SceneError
 from taichi_sph.io.hdf5 import read_run
-from taichi_sph.sph import air
+from taichi_sph.sph import air, solver
 
 P0 = 101325.0
 
@@ -100,7 +100,7 @@ def test_gas_piston_scene_reaches_its_three_values():
     water, air_pos = s.fluid_lattice(), s.air_lattice()
     assert air_pos[:, -1].max() < 0.24 < water[:, -1].min()
     assert water[:, -1].max() == pytest.approx(0.24 + 0.8 - s.resolution.dx / 2)
-    position, velocity, density = air.initial_state(s)
+    position, velocity, density = solver.initial_state(s)  # each body's slots, the water's then the air's
     assert np.all(velocity[: s.n_water, -1] == -3.0) and np.all(velocity[s.n_water:] == 0.0)
     assert np.all(density[s.n_water:] == pytest.approx(1.2))  # gravity off: the air at p0
     assert s.air_particle_mass == pytest.approx(1.2 * s.resolution.dx ** 2)

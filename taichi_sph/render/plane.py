@@ -3,7 +3,7 @@
 Two looks:
 
 * contour: a kernel asks the solver's Shepard-normalised SPH interpolation
-  (fluid.FluidModel.interpolate_water, fluid and ghost neighbours, nothing seen across the plate)
+  (Simulation.phases.interpolate_water, fluid and ghost neighbours, nothing seen across the plate)
   for the pressure at every pixel's centre; pixels whose kernel sum shows no water keep the
   background colour. The neighbour grid must describe the current state, so draw() runs
   sim.prepare_sorted() first.
@@ -39,6 +39,7 @@ class PlaneRenderer:
         self.sim = sim
         self.dim = s.dim
         self.fluid = sim.fluid
+        self.phases = sim.phases
         self.particles = sim.particles
         self.layout = layout
         self.cmap = colormap
@@ -92,7 +93,7 @@ class PlaneRenderer:
                     kind = WALL
                 elif ti.static(contour):
                     if z <= self.domain_top:
-                        p, volume = self.fluid.interpolate_water(self.world_point(x, z), plate_bottom)
+                        p, volume = self.phases.interpolate_water(self.world_point(x, z), plate_bottom)
                         if volume >= self.min_volume:
                             kind, value = WATER, p
             elif bar[0] <= i < bar[2] and bar[1] <= j < bar[3]:
@@ -134,7 +135,7 @@ class PlaneRenderer:
                 elif ti.static(quantity == QUANTITY_CODE["height"]):
                     value = z - self.surface
                 else:
-                    value = self.fluid.pressure(self.particles.density[k])
+                    value = self.phases.particle_pressure(k, self.particles.density[k])
             self.dots[k] = u
             self.dot_values[k] = value
 

@@ -1,6 +1,16 @@
 """The air phase: air as SPH particles of its own beside the water (scene `[air] model =
-"particles"`; docs/physics.md §15). Scenes without [air] never build this model, so their
-kernels are the single-phase FluidModel's, bit for bit.
+"particles"`; docs/physics.md §15), a body of the step (passes.py) with its relations to the
+water. Scenes without [air] have no such body: none of this module's code is in their step,
+whose kernels are the single-phase FluidModel's, bit for bit.
+
+The body joins the water's passes (AirPhase.passes):
+    gather   after the water's gather, "air.gather": each sorted slot's phase, the air's
+             pressure from its own equation of state, and a water particle's plate ghost a
+             free mirror while air may lie between the two (dry_on_plate);
+    shepard  "air.shepard", the filter within each phase, in place of the water's;
+    rates    "air.rates", one sweep of both phases in place of the water's: a pair of one phase
+             by the water's equations (fluid.py's pair terms) with that phase's mass, nu and
+             c; a pair across the interface by the relation between the two (Eq. 15.4-15.5).
 
 Storage (as DualSPHysics lays out its phases): one particle set and one neighbour list; the
 water in slots [0, n_water), the air in [n_water, n_fluid), so a particle's phase is a
@@ -37,9 +47,9 @@ import numpy as np
 import taichi as ti
 
 from taichi_sph.sph import eos
-from taichi_sph.sph.fluid import FluidModel
+from taichi_sph.sph.fluid import continuity_term, morris_viscosity_term, pressure_term, riemann_dissipation_term
 from taichi_sph.sph.kernel import wendland_f, wendland_w
-from taichi_sph.sph.particles import FLUID, PLATE_GHOST, RETIRED, TANK_GHOST
+from taichi_sph.sph.particles import FLUID, PLATE_GHOST, RETIRED
 
 WATER, AIR = 0, 1
 # The air's density band before a run is stopped (health.DENSITY): compressed 20-fold is 66 p0
@@ -53,7 +63,7 @@ def air_sound_speed(rho0: float, p0: float, gamma: float) -> float:
 
 
 def air_pressure_np(rho, rho0: float, p0: float, gamma: float):
-    """The air's gauge pressure at density rho (Eq. 15.3; numpy twin of TwoPhaseFluid.phase_pressure)."""
+    """The air's gauge pressure at density rho (Eq. 15.3; numpy twin of AirPhase.air_pressure)."""
     return p0 * ((np.asarray(rho) / rho0) ** gamma - 1.0)
 
 
@@ -63,7 +73,7 @@ def air_density_np(p, rho0: float, p0: float, gamma: float):
 
 
 def interface_pressure_np(p_i, p_j, z_i: float, z_j: float):
-    """p* of Eq. 15.4 (numpy twin of TwoPhaseFluid.interface_terms' p*)."""
+    """p* of Eq. 15.4 (numpy twin of AirPhase.add_interface_terms' p*)."""
     return (z_j * p_i + z_i * p_j) / (z_i + z_j)
 
 
@@ -72,43 +82,21 @@ def interface_velocity_np(u_i, u_j, z_i: float, z_j: float):
     return (z_i * np.asarray(u_i) + z_j * np.asarray(u_j)) / (z_i + z_j)
 
 
-def initial_state(scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Positions, velocities and densities of water then air at t = 0: the water hydrostatic
-    (eos.hydrostatic_density) and moving down at fluid.initial_speed, the air at rest and
-    hydrostatic under its own weight from the top of its region, p = rho_a g (top - z)."""
-    water = scene.fluid_lattice()
-    rho_w = eos.hydrostatic_density(scene, water[:, -1])
-    velocity = np.zeros_like(water)
-    if scene.fluid.initial_speed:
-        velocity[:, -1] = -scene.fluid.initial_speed
-    if scene.air is None:
-        return water, velocity, rho_w
-    a = scene.air
-    air = scene.air_lattice()
-    _, hi = scene.air_box()
-    rho_a = air_density_np(a.rho0 * scene.fluid.gravity * (hi[-1] - air[:, -1]), a.rho0, a.pressure, a.gamma)
-    return (np.concatenate([water, air]), np.concatenate([velocity, np.zeros_like(air)]),
-            np.concatenate([rho_w, rho_a]))
-
-
-def frame_pressure(scene, density: np.ndarray) -> np.ndarray:
-    """Gauge pressure of every fluid slot (water, then air) from its phase's equation of state."""
-    p = eos.water_pressure_np(scene, np.asarray(density, dtype=float))
-    if scene.air is not None:
-        a = scene.air
-        p[scene.n_water:] = air_pressure_np(np.asarray(density[scene.n_water:], dtype=float), a.rho0, a.pressure,
-                                            a.gamma)
-    return p
-
-
 @ti.data_oriented
-class TwoPhaseFluid(FluidModel):
-    """FluidModel with an air phase: the same neighbour loop, gather and boundaries; the pair
-    terms, the rates, the Shepard filter, the interpolation and the health hooks per phase."""
+class AirPhase:
+    """The air body: its particles (fluid slots [n_water, n_fluid)), its equation of state and
+    constants, the passes it joins, and what the integrators, probes and pictures ask of a
+    particle's phase, for both phases (Simulation.phases)."""
 
-    def __init__(self, scene, particles, grid, lists, boundaries, schedule: str = "full"):
-        super().__init__(scene, particles, grid, lists, boundaries, "full")
+    schedules = ("full",)  # every rate from both sides of its pair: the striped schedule's mirror
+    # terms are not antisymmetric across the interface
+
+    def __init__(self, scene, water):
         a = scene.air
+        self.water = water
+        self.p = water.p
+        self.grid = water.grid
+        self.dim = water.dim
         self.n_water = scene.n_water
         self.air_rho0 = a.rho0
         self.air_p0 = a.pressure
@@ -123,13 +111,38 @@ class TwoPhaseFluid(FluidModel):
         self.mass_air = scene.air_particle_mass
         self.air_diffusion = 2.0 * scene.fluid.delta_sph * scene.h * self.air_c  # Eq. 10.2 with c_a
         self.air_hydrostatic_gradient = a.rho0 * scene.fluid.gravity / self.air_c ** 2  # Eq. 10.5 with c_a
-        self.air_viscous = a.viscosity > 0 or scene.fluid.viscosity > 0
-        self.phase_s = ti.field(ti.i32, particles.capacity)
+        self.viscous = a.viscosity > 0 or scene.fluid.viscosity > 0
+        self.phase_s = ti.field(ti.i32, self.p.capacity)
         # a water particle nearer the plate's face than this is in contact: no air particle fits between
         self.contact_distance = scene.resolution.dx
 
     def memory_bytes(self) -> int:
-        return super().memory_bytes() + 4 * self.p.capacity
+        return 4 * self.p.capacity
+
+    # -- the body's slots ---------------------------------------------------------------------
+    @staticmethod
+    def slot_count(scene) -> int:
+        return scene.n_fluid - scene.n_water
+
+    @staticmethod
+    def initial_state(scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The air's slots at t = 0: its lattice at rest, hydrostatic under its own weight from
+        the top of its region, p = rho_a g (top - z)."""
+        a = scene.air
+        air = scene.air_lattice()
+        _, hi = scene.air_box()
+        rho_a = air_density_np(a.rho0 * scene.fluid.gravity * (hi[-1] - air[:, -1]), a.rho0, a.pressure, a.gamma)
+        return air, np.zeros_like(air), rho_a
+
+    @staticmethod
+    def frame_pressure(scene, density: np.ndarray) -> np.ndarray:
+        a = scene.air
+        return air_pressure_np(np.asarray(density, dtype=float), a.rho0, a.pressure, a.gamma)
+
+    @staticmethod
+    def crowding(scene) -> float:
+        """The neighbour lists' room a row (NeighbourLists): the air's most compression."""
+        return scene.air.max_compression
 
     # -- per phase ----------------------------------------------------------------------------
     @ti.func
@@ -138,28 +151,23 @@ class TwoPhaseFluid(FluidModel):
         return AIR if i >= self.n_water else WATER
 
     @ti.func
+    def air_pressure(self, rho):
+        return eos.pressure(rho, self.air_rho0, self.air_p0, self.air_p0 / self.air_rho0, self.air_gamma)  # Eq. 15.3
+
+    @ti.func
     def phase_pressure(self, rho, phase):
         p = 0.0
         if phase == AIR:
-            p = eos.pressure(rho, self.air_rho0, self.air_p0, self.air_p0 / self.air_rho0, self.air_gamma)  # Eq. 15.3
+            p = self.air_pressure(rho)  # Eq. 15.3
         else:
-            p = self.pressure(rho)  # Eq. 3.1
+            p = self.water.pressure(rho)  # Eq. 3.1
         return p
 
     @ti.func
     def sound_speed(self, phase):
         c = self.air_c
         if phase == WATER:
-            c = self.acoustic.c0[None]
-        return c
-
-    @ti.func
-    def wall_sound_speed(self, phase, rho):
-        """The c of a Riemann wall's impedance rho c (Eq. 10.4): the air's, or the water's at rho
-        (c0, or the bubbly mixture's local one, Eq. 16.3)."""
-        c = self.air_c
-        if phase == WATER:
-            c = self.water_sound_speed(rho)
+            c = self.water.acoustic.c0[None]
         return c
 
     @ti.func
@@ -167,7 +175,7 @@ class TwoPhaseFluid(FluidModel):
         """The phase's reference impedance Z = rho0 c (Eq. 15.4)."""
         z = self.air_rho0 * self.air_c
         if phase == WATER:
-            z = self.rho0 * self.acoustic.c0[None]
+            z = self.water.rho0 * self.water.acoustic.c0[None]
         return z
 
     @ti.func
@@ -177,11 +185,11 @@ class TwoPhaseFluid(FluidModel):
             m = self.mass_water
         return m
 
-    # -- the integrators' hooks (fluid slot i, its new density) -------------------------------
+    # -- what the integrators, probes and pictures ask (fluid slot i, its new density) ---------
     @ti.func
     def sound_speed_bound(self):
         """max(c0, the air's c at air.max_compression), c_a (rho / rho_a)^((gamma - 1) / 2)."""
-        return ti.max(self.acoustic.c0[None], self.air_c_bound)
+        return ti.max(self.water.acoustic.c0[None], self.air_c_bound)
 
     @ti.func
     def particle_pressure(self, i, rho):
@@ -194,31 +202,82 @@ class TwoPhaseFluid(FluidModel):
             ratio = rho / self.air_rho0
             out = ratio > AIR_DENSITY_BAND or ratio < 1.0 / AIR_DENSITY_BAND
         else:
-            out = ti.abs(rho / self.rho0 - 1.0) > band
+            out = self.water.density_out_of_band(i, rho, band)
         return out
 
     @ti.func
     def floor_density(self, i, rho):
-        if ti.static(self.pressure_floor):
-            if self.phase_of_slot(i) == WATER:
-                rho = ti.max(rho, self.acoustic.min_density[None])  # Eq. 10.1, the water's
+        """The cavitation floor (Eq. 10.1) on the water only."""
+        if self.phase_of_slot(i) == WATER:
+            rho = self.water.floor_density(i, rho)
         return rho
 
-    # -- passes -----------------------------------------------------------------------------
     @ti.func
-    def gather(self, plate_accel):
-        """Every slot into the sorted order, as the single-phase gather, but a water particle's
-        plate ghost stands for the wall only in contact (dry_on_plate)."""
+    def interpolation_volume(self, j):
+        """Slot j's volume m_j / rho_j with its phase's mass (Eq. 11.1): a probe in the air reads
+        the air's pressure."""
+        return self.phase_mass(self.phase_s[j]) * self.p.inv_density_s[j]
+
+    @ti.func
+    def water_volume(self, j):
+        """The pictures' volume: the water's, the air's left out."""
+        volume = self.interpolation_volume(j)
+        if self.phase_s[j] != WATER:
+            volume = 0.0
+        return volume
+
+    @ti.func
+    def interpolate(self, x, plate_bottom):
+        return self.water.interpolate_over(x, plate_bottom, self.interpolation_volume)
+
+    @ti.func
+    def interpolate_water(self, x, plate_bottom):
+        return self.water.interpolate_over(x, plate_bottom, self.water_volume)
+
+    # -- the passes it joins (passes.py) ------------------------------------------------------
+    def passes(self, role: str, before: tuple) -> tuple:
+        if role == "gather":
+            return before + (("air.gather", self.gather_pass),)
+        return ((f"air.{role}", {"shepard": self.shepard_pass, "rates": self.rates_pass}[role]),)
+
+    @ti.func
+    def gather_pass(self, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status: ti.template()):
+        self.gather_phases(plate_accel)
+
+    @ti.func
+    def shepard_pass(self, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status: ti.template()):
+        """The filter within each phase, then the new densities gathered (the water's and the air's)."""
+        self.shepard(plate_bottom)
+        self.water.gather_density(plate_accel)
+        self.gather_phases(plate_accel)
+
+    @ti.func
+    def rates_pass(self, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status: ti.template()):
+        self.rates(plate_bottom)
+
+    # -- gather ---------------------------------------------------------------------------------
+    @ti.func
+    def gather_phases(self, plate_accel):
+        """After the water's gather: each sorted slot's phase; an air slot's pressure by the
+        air's equation of state and the ghost rules with c_a (FluidModel.ghost_pressure); a
+        water particle's plate ghost out of contact a free mirror (dry_on_plate)."""
         for k in range(self.p.n_total()):
             i = self.grid.sorted_id[k]
-            self.p.position_s[k] = self.p.position[i]
-            v = self.p.velocity[i]
-            if ti.static(self.has_plate):
-                if self.dry_on_plate(i):
-                    v = self.p.velocity[self.p.source[i]]  # a free mirror: no wall
-            self.p.velocity_s[k] = v
-            self.p.tag_s[k] = self.p.tag[i]
-        self.gather_density(plate_accel)
+            tag = self.p.tag[i]
+            if tag != RETIRED:
+                s = self.p.source[i]
+                phase = self.phase_of_slot(s)
+                self.phase_s[k] = phase
+                rho = self.p.density[s]
+                if phase == AIR:
+                    self.p.pressure_s[k] = self.water.ghost_pressure(i, s, tag, rho, self.air_pressure(rho),
+                                                                     plate_accel, self.air_c, True)
+                if ti.static(self.water.has_plate):
+                    if self.dry_on_plate(i):
+                        self.p.velocity_s[k] = self.p.velocity[s]  # a free mirror: no wall
+                        self.p.pressure_s[k] = self.water.ghost_pressure(i, s, tag, rho, self.water.pressure(rho),
+                                                                         plate_accel,
+                                                                         self.water.water_sound_speed(rho), False)
 
     @ti.func
     def dry_on_plate(self, slot):
@@ -234,135 +293,89 @@ class TwoPhaseFluid(FluidModel):
                 dry = gap.dot(gap) > 4.0 * self.contact_distance ** 2  # the face is half way
         return dry
 
+    # -- rates: one sweep of both phases --------------------------------------------------------
     @ti.func
-    def gather_density(self, plate_accel):
-        """Each sorted slot's phase, density and pressure from its source, by its phase's
-        equation of state; the ghost options as the single-phase model's, with the phase's c."""
-        for k in range(self.p.n_total()):
-            i = self.grid.sorted_id[k]
-            tag = self.p.tag[i]
-            if tag != RETIRED:
-                s = self.p.source[i]
-                phase = self.phase_of_slot(s)
-                rho = self.p.density[s]
-                p = self.phase_pressure(rho, phase)
-                if ti.static(self.hydrostatic_ghosts):
-                    if tag != FLUID:
-                        wall_accel = plate_accel if tag >= PLATE_GHOST else 0.0
-                        dz = self.p.position[i][self.dim - 1] - self.p.position[s][self.dim - 1]
-                        p += rho * (wall_accel - self.gravity) * dz  # Eq. 8.4
-                if ti.static(self.riemann_plate):
-                    if tag >= PLATE_GHOST and not self.dry_on_plate(i):
-                        p = self.riemann_ghost_pressure(i, s, rho, p, self.mirror_plate,
-                                                        self.wall_sound_speed(phase, rho))
-                if ti.static(self.riemann_tank):
-                    if tag == TANK_GHOST:
-                        p = self.riemann_ghost_pressure(i, s, rho, p, True, self.wall_sound_speed(phase, rho))
-                self.phase_s[k] = phase
-                self.p.density_s[k] = rho
-                self.p.inv_density_s[k] = 1.0 / rho
-                self.p.pressure_s[k] = p
-
-    @ti.func
-    def rates(self, plate_bottom, max_speed2: ti.template(), max_accel2: ti.template()):
+    def rates(self, plate_bottom):
         """Continuity and momentum of every fluid particle, each pair from both sides."""
-        lo, hi = self.plate_box_or_empty(plate_bottom)
-        g = self.gravity_vector()
+        w = self.water
+        lo, hi = w.plate_box_or_empty(plate_bottom)
+        g = w.gravity_vector()
         for k in range(self.p.n_total()):
             if self.p.tag_s[k] == FLUID:
                 phase = self.phase_s[k]
                 acc = ti.Struct(ui=self.p.velocity_s[k], rho_i=self.p.density_s[k], inv_rho_i=self.p.inv_density_s[k],
                                 p_i=self.p.pressure_s[k], phase=phase, z_i=self.impedance(phase),
                                 continuity=0.0, momentum=ti.Vector.zero(self.p.real, self.dim), diffusion=0.0)
-                self.for_each_neighbour(k, lo, hi, False, self.add_two_phase_terms, acc)
+                w.for_each_neighbour(k, lo, hi, False, self.add_pair_terms, acc)
                 drho = acc.continuity
-                if ti.static(self.diffusive):
+                if ti.static(w.diffusive):
                     coefficient = self.air_diffusion
                     if phase == WATER:
-                        coefficient = self.acoustic.diffusion[None]
+                        coefficient = w.acoustic.diffusion[None]
                     drho += coefficient * acc.diffusion
-                self.store_rates(k, drho, acc.momentum + g, max_speed2, max_accel2)
+                w.store_rates(k, drho, acc.momentum + g, w.max_speed2, w.max_accel2)
 
     @ti.func
-    def store_rates(self, k, drho, accel, max_speed2: ti.template(), max_accel2: ti.template()):
-        i = self.grid.sorted_id[k]
-        self.p.density_rate[i] = drho
-        self.p.acceleration[i] = accel
-        ui = self.p.velocity_s[k]
-        speed2 = ui.dot(ui)
-        accel2 = accel.dot(accel)
-        if speed2 > max_speed2[None]:
-            ti.atomic_max(max_speed2[None], speed2)
-        if accel2 > max_accel2[None]:
-            ti.atomic_max(max_accel2[None], accel2)
-
-    @ti.func
-    def add_two_phase_terms(self, k, j, x_ij, r2, owned: ti.template(), acc: ti.template()):
-        """Pair (k, j)'s terms for k, masses included: one phase's forms, or the interface's."""
-        f = wendland_f(ti.sqrt(r2) / self.h, self.a_d, self.h)  # grad W = f x_ij
+    def add_pair_terms(self, k, j, x_ij, r2, owned: ti.template(), acc: ti.template()):
+        """Pair (k, j)'s terms for k, masses included: one phase's, or the interface's."""
+        w = self.water
+        f = wendland_f(ti.sqrt(r2) / w.h, w.a_d, w.h)  # grad W = f x_ij
         u_ij = acc.ui - self.p.velocity_s[j]
         inv_rho_j = self.p.inv_density_s[j]
         phase_j = self.phase_s[j]
         m_j = self.phase_mass(phase_j)
         if phase_j == acc.phase:
-            acc.continuity += m_j * f * u_ij.dot(x_ij)  # Eq. 4.1
-            momentum = -((acc.p_i + self.p.pressure_s[j]) * acc.inv_rho_i * inv_rho_j * f) * x_ij  # Eq. 5.1
-            if ti.static(self.air_viscous):  # Eq. 5.2 with the phase's nu
-                nu = self.air_nu
-                if acc.phase == WATER:
-                    nu = self.nu
-                momentum += (nu * (acc.inv_rho_i + inv_rho_j) * f * r2 / (r2 + self.eta2)) * u_ij
-            if ti.static(self.riemann_eta > 0):  # Eq. 10.6, within the phase
-                momentum += self.riemann_dissipation(k, j, x_ij, r2, u_ij, acc.inv_rho_i, inv_rho_j, f, acc.phase)
-            acc.momentum += m_j * momentum
-            if ti.static(self.diffusive):  # Eq. 10.2 within the phase
-                gap = self.p.density_s[j] - acc.rho_i
-                if ti.static(self.hydrostatic_diffusion):  # Eq. 10.5, fluid pairs only
-                    gradient = self.air_hydrostatic_gradient
-                    if acc.phase == WATER:
-                        gradient = self.acoustic.hydrostatic_gradient[None]
-                    gap -= gradient * x_ij[self.dim - 1]
-                    if self.p.tag_s[j] != FLUID:
-                        gap = 0.0
-                acc.diffusion += -gap * f * m_j * inv_rho_j
-        else:  # the interface's Riemann problem, Eq. 15.4-15.5
-            z_j = self.impedance(phase_j)
-            volume_j = m_j * inv_rho_j
-            p_star = (z_j * acc.p_i + acc.z_i * self.p.pressure_s[j]) / (acc.z_i + z_j)
-            acc.continuity += 2.0 * acc.rho_i * volume_j * z_j / (acc.z_i + z_j) * f * u_ij.dot(x_ij)
-            momentum = -(2.0 * p_star * volume_j * acc.inv_rho_i * f) * x_ij
-            if ti.static(self.air_viscous):  # Eq. 5.2 with the harmonic mean of mu_i, mu_j
-                mu_ij = 2.0 * self.water_mu * self.air_mu / (self.water_mu + self.air_mu + 1e-30)
-                momentum += (2.0 * mu_ij * volume_j * acc.inv_rho_i * f * r2 / (r2 + self.eta2)) * u_ij
-            acc.momentum += momentum
+            self.add_phase_terms(j, x_ij, r2, f, u_ij, inv_rho_j, m_j, acc)
+        else:
+            self.add_interface_terms(j, x_ij, r2, f, u_ij, inv_rho_j, m_j, phase_j, acc)
 
     @ti.func
-    def riemann_dissipation(self, k, j, x_ij, r2, u_ij, inv_rho_i, inv_rho_j, f, phase):
-        """The limited Riemann dissipation of Eq. 10.6 within a phase (c of the phase)."""
-        term = ti.Vector.zero(self.p.real, self.dim)
-        if r2 > 0.0:
-            jump = -u_ij.dot(x_ij) / ti.sqrt(r2)
-            if jump > 0.0:
-                skip = False
-                if ti.static(self.riemann_plate):
-                    skip = self.p.tag_s[j] >= PLATE_GHOST
-                if ti.static(self.riemann_tank):
-                    skip = skip or self.p.tag_s[j] == TANK_GHOST
-                if not skip:
-                    beta = ti.min(self.riemann_eta * jump, self.sound_speed(phase))
-                    rho_bar = 0.5 * (self.p.density_s[k] + self.p.density_s[j])
-                    term = -(beta * rho_bar * jump * inv_rho_i * inv_rho_j * f) * x_ij
-        return term
+    def add_phase_terms(self, j, x_ij, r2, f, u_ij, inv_rho_j, m_j, acc: ti.template()):
+        """A pair of one phase: the water's equations (Eq. 4.1, 5.1, 5.2, 10.2, 10.6) with the
+        phase's mass m_j, nu and c."""
+        w = self.water
+        acc.continuity += continuity_term(m_j * f, u_ij, x_ij)  # Eq. 4.1
+        momentum = pressure_term(acc.p_i, self.p.pressure_s[j], acc.inv_rho_i, inv_rho_j, f, x_ij)  # Eq. 5.1
+        if ti.static(self.viscous):  # Eq. 5.2 with the phase's nu
+            nu = self.air_nu
+            if acc.phase == WATER:
+                nu = w.nu
+            momentum += morris_viscosity_term(nu, acc.inv_rho_i, inv_rho_j, f, r2, w.eta2, u_ij)
+        if ti.static(w.riemann_eta > 0):  # Eq. 10.6 with the phase's c
+            momentum -= riemann_dissipation_term(w.riemann_eta, self.sound_speed(acc.phase), acc.rho_i,
+                                                 self.p.density_s[j], acc.inv_rho_i, inv_rho_j, f, u_ij, x_ij, r2,
+                                                 w.riemann_skip(j, r2))
+        acc.momentum += m_j * momentum
+        if ti.static(w.diffusive):  # Eq. 10.2 (10.5) with the phase's d rho / dz
+            gradient = self.air_hydrostatic_gradient
+            if acc.phase == WATER:
+                gradient = w.acoustic.hydrostatic_gradient[None]
+            acc.diffusion += -w.diffusion_gap(j, acc.rho_i, x_ij, gradient) * f * m_j * inv_rho_j
 
+    @ti.func
+    def add_interface_terms(self, j, x_ij, r2, f, u_ij, inv_rho_j, m_j, phase_j, acc: ti.template()):
+        """A pair across the interface: the acoustic Riemann problem between the phases (Eq. 15.4-15.5)."""
+        z_j = self.impedance(phase_j)
+        volume_j = m_j * inv_rho_j
+        p_star = (z_j * acc.p_i + acc.z_i * self.p.pressure_s[j]) / (acc.z_i + z_j)  # Eq. 15.4
+        acc.continuity += 2.0 * acc.rho_i * volume_j * z_j / (acc.z_i + z_j) * f * u_ij.dot(x_ij)  # Eq. 15.5
+        momentum = -(2.0 * p_star * volume_j * acc.inv_rho_i * f) * x_ij  # Eq. 15.5
+        if ti.static(self.viscous):  # Eq. 5.2 with the harmonic mean of mu_i, mu_j
+            mu_ij = 2.0 * self.water_mu * self.air_mu / (self.water_mu + self.air_mu + 1e-30)
+            momentum += (2.0 * mu_ij * volume_j * acc.inv_rho_i * f * r2 / (r2 + self.water.eta2)) * u_ij
+        acc.momentum += momentum
+
+    # -- the Shepard filter within each phase ----------------------------------------------------
     @ti.func
     def shepard(self, plate_bottom):
         """The Shepard filter within each phase (Eq. 6.1 over the neighbours of the particle's phase)."""
-        lo, hi = self.plate_box_or_empty(plate_bottom)
-        w0 = wendland_w(0.0, self.a_d)
+        w = self.water
+        lo, hi = w.plate_box_or_empty(plate_bottom)
+        w0 = wendland_w(0.0, w.a_d)
         for k in range(self.p.n_total()):
             if self.p.tag_s[k] == FLUID:
                 acc = ti.Struct(phase=self.phase_s[k], kernel_sum=w0, volume_sum=w0 * self.p.inv_density_s[k])
-                self.for_each_neighbour(k, lo, hi, False, self.add_phase_kernel_terms, acc)
+                w.for_each_neighbour(k, lo, hi, False, self.add_phase_kernel_terms, acc)
                 rho = acc.kernel_sum / acc.volume_sum  # Eq. 6.1
                 i = self.grid.sorted_id[k]
                 self.p.density[i] = self.floor_density(i, rho)
@@ -370,16 +383,6 @@ class TwoPhaseFluid(FluidModel):
     @ti.func
     def add_phase_kernel_terms(self, k, j, x_ij, r2, owned: ti.template(), acc: ti.template()):
         if self.phase_s[j] == acc.phase:
-            w = wendland_w(ti.sqrt(r2) / self.h, self.a_d)
+            w = wendland_w(ti.sqrt(r2) / self.water.h, self.water.a_d)
             acc.kernel_sum += w
             acc.volume_sum += w * self.p.inv_density_s[j]
-
-    @ti.func
-    def interpolation_volume(self, j, water_only: ti.template()):
-        """Slot j's volume m_j / rho_j with its phase's mass (Eq. 11.1): a probe in the air reads
-        the air's pressure; the pictures (water_only) leave the air out."""
-        volume = self.phase_mass(self.phase_s[j]) * self.p.inv_density_s[j]
-        if ti.static(water_only):
-            if self.phase_s[j] != WATER:
-                volume = 0.0
-        return volume

@@ -50,6 +50,7 @@ Two schedules of that sweep, and of the Shepard filter's, give the same sums (to
 """
 
 
+import numpy as np
 import taichi as ti
 
 from taichi_sph.sph import eos
@@ -63,6 +64,39 @@ MIN_STRIPE = 256  # slots: narrower stripes would cost more in task overhead tha
 # Taichi's CPU runtime runs a range-for of fewer than about a thousand iterations on one
 # thread; the stripe loop gives each stripe this many iterations, so that it spreads
 STRIPE_SPREAD = 1024
+
+
+# -- the pair equations: pair (i, j)'s terms for i, grad_i W_ij = f x_ij (kernel.wendland_f) --------
+@ti.func
+def continuity_term(f, u_ij, x_ij):
+    """u_ij . grad_i W_ij, before the factor m_j (Eq. 4.1)."""
+    return f * u_ij.dot(x_ij)
+
+
+@ti.func
+def pressure_term(p_i, p_j, inv_rho_i, inv_rho_j, f, x_ij):
+    """-(p_i + p_j) / (rho_i rho_j) grad_i W_ij, before the factor m_j (Eq. 5.1)."""
+    return -((p_i + p_j) * inv_rho_i * inv_rho_j * f) * x_ij
+
+
+@ti.func
+def morris_viscosity_term(nu, inv_rho_i, inv_rho_j, f, r2, eta2, u_ij):
+    """Morris' viscous term, mu_i + mu_j = nu (rho_i + rho_j), before the factor m_j (Eq. 5.2)."""
+    return (nu * (inv_rho_i + inv_rho_j) * f * r2 / (r2 + eta2)) * u_ij
+
+
+@ti.func
+def riemann_dissipation_term(eta, c, rho_i, rho_j, inv_rho_i, inv_rho_j, f, u_ij, x_ij, r2, skip):
+    """The limited Riemann dissipation beta rho_bar (u_L - u_R) / (rho_i rho_j) grad_i W_ij in
+    compression, beta = min(eta (u_L - u_R), c), before the factor m_j; to be subtracted from
+    the momentum rate (Eq. 10.6). Zero where `skip` (a wall that solves its own Riemann problem,
+    or coincident particles, r2 = 0). Written without branches: whether a pair compresses is a
+    coin toss for the CPU's branch predictor, and a mispredicted branch costs more than the term."""
+    jump = -u_ij.dot(x_ij) / ti.sqrt(r2)  # u_L - u_R along the line from i to j
+    compression = ti.max(jump, 0.0)
+    beta = ti.min(eta * compression, c)
+    rho_bar = 0.5 * (rho_i + rho_j)
+    return ti.select(skip, 0.0, beta * rho_bar * compression * inv_rho_i * inv_rho_j * f) * x_ij
 
 
 @ti.data_oriented
@@ -114,6 +148,9 @@ class FluidModel:
         self.symmetric = bool(scene.symmetry_axes)
         self.min_volume_fraction = 0.5  # interpolation shows "no water" below half a kernel sum
         self.striped = schedule == "striped"
+        # the rates sweep's largest |u|^2 and |a|^2 of the step, for the time step (Eq. 9.3)
+        self.max_speed2 = ti.field(particles.real, ())
+        self.max_accel2 = ti.field(particles.real, ())
         if self.striped:  # each fluid slot's sums (sorted order), one record per slot
             vec = ti.types.vector(scene.dim, particles.real)
             self.continuity_sum = ti.field(particles.real)
@@ -150,7 +187,8 @@ class FluidModel:
             c = self.acoustic.c0[None]
         return c
 
-    # the integrators' hooks (per phase in air.TwoPhaseFluid)
+    # the questions the integrators, probes and pictures ask of a particle's phase: the water's
+    # answers (Simulation.phases; with an air phase, air.AirPhase answers for both)
     @ti.func
     def sound_speed_bound(self):
         """The largest sound speed of the fluid, for the time step's h / (c + |u|) (Eq. 9.3)."""
@@ -200,7 +238,46 @@ class FluidModel:
                 seen = self.bnd.visible_from(xi, near, self.p.position_s[j], self.p.tag_s[j], lo, hi)
         return j, x_ij, r2, seen
 
-    # -- passes -----------------------------------------------------------------------------
+    # -- the water as a body of the step (passes.py) ------------------------------------------
+    @staticmethod
+    def initial_state(scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The water's slots at t = 0: the lattice, hydrostatic (eos.hydrostatic_density), at
+        rest or moving down at fluid.initial_speed."""
+        water = scene.fluid_lattice()
+        velocity = np.zeros_like(water)
+        if scene.fluid.initial_speed:
+            velocity[:, -1] = -scene.fluid.initial_speed
+        return water, velocity, eos.hydrostatic_density(scene, water[:, -1])
+
+    @staticmethod
+    def slot_count(scene) -> int:
+        return scene.n_water
+
+    @staticmethod
+    def frame_pressure(scene, density: np.ndarray) -> np.ndarray:
+        """The water's gauge pressure at its slots' densities (numpy twin of `pressure`)."""
+        return eos.water_pressure_np(scene, np.asarray(density, dtype=float))
+
+    def passes(self, role: str, before: tuple) -> tuple:
+        """The water's passes for a body role (it is the first body): the single-phase sweeps."""
+        run = {"gather": self.gather_pass, "shepard": self.shepard_pass, "rates": self.rates_pass}[role]
+        return before + ((role, run),)
+
+    @ti.func
+    def gather_pass(self, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status: ti.template()):
+        self.gather(plate_accel)
+
+    @ti.func
+    def shepard_pass(self, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status: ti.template()):
+        """The filter (every time.shepard_every steps, Simulation.shepard_due), then the new densities gathered."""
+        self.shepard(plate_bottom)
+        self.gather_density(plate_accel)
+
+    @ti.func
+    def rates_pass(self, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status: ti.template()):
+        self.rates(plate_bottom, self.max_speed2, self.max_accel2)
+
+    # -- sweeps -----------------------------------------------------------------------------
     @ti.func
     def gather(self, plate_accel):
         """Copy every particle into the grid's sorted order, with its density and pressure."""
@@ -213,42 +290,49 @@ class FluidModel:
 
     @ti.func
     def gather_density(self, plate_accel):
-        """Density of each sorted slot from its source; pressure from Tait (plus, as an option,
-        the hydrostatic difference between a ghost and its source, with the wall's acceleration)."""
+        """Density of each sorted slot from its source; pressure from Tait, and a ghost's by the
+        scene's ghost rules (ghost_pressure)."""
         for k in range(self.p.n_total()):
             i = self.grid.sorted_id[k]
             tag = self.p.tag[i]
             if tag != RETIRED:
                 s = self.p.source[i]
                 rho = self.p.density[s]
-                p = self.pressure(rho)
-                if ti.static(self.hydrostatic_ghosts):
-                    wall_ghost = tag != FLUID
-                    if ti.static(self.symmetric):  # an image is fluid (and level with its source)
-                        wall_ghost = wall_ghost and tag != SYMMETRY_GHOST
-                    if wall_ghost:
-                        wall_accel = plate_accel if tag >= PLATE_GHOST else 0.0  # downward
-                        dz = self.p.position[i][self.dim - 1] - self.p.position[s][self.dim - 1]
-                        p += rho * (wall_accel - self.gravity) * dz  # Eq. 8.4
-                if ti.static(self.riemann_plate):
-                    if tag >= PLATE_GHOST:
-                        if ti.static(self.symmetric):  # a twin's ghost: the twin's Riemann problem
-                            x_s, u_s = self.bnd.source_twin(i, s)
-                            p = self.riemann_ghost_pressure_at(i, x_s, u_s, rho, p, self.mirror_plate,
-                                                               self.water_sound_speed(rho))
-                        else:
-                            p = self.riemann_ghost_pressure(i, s, rho, p, self.mirror_plate,
-                                                            self.water_sound_speed(rho))
-                if ti.static(self.riemann_tank):
-                    if tag == TANK_GHOST:  # the tank's ghosts always carry the mirror
-                        if ti.static(self.symmetric):
-                            x_s, u_s = self.bnd.source_twin(i, s)
-                            p = self.riemann_ghost_pressure_at(i, x_s, u_s, rho, p, True, self.water_sound_speed(rho))
-                        else:
-                            p = self.riemann_ghost_pressure(i, s, rho, p, True, self.water_sound_speed(rho))
+                p = self.ghost_pressure(i, s, tag, rho, self.pressure(rho), plate_accel, self.water_sound_speed(rho),
+                                        True)
                 self.p.density_s[k] = rho
                 self.p.inv_density_s[k] = 1.0 / rho
                 self.p.pressure_s[k] = p
+
+    @ti.func
+    def ghost_pressure(self, i, s, tag, rho, p, plate_accel, c, plate_wall):
+        """Slot i's pressure, given its source s's density rho, pressure p and sound speed c: p
+        itself for a fluid slot; for a ghost, as options, plus the hydrostatic difference to its
+        source with the wall's acceleration (Eq. 8.4), or the wall's Riemann pressure (Eq. 10.4,
+        at a plate ghost only where `plate_wall`)."""
+        if ti.static(self.hydrostatic_ghosts):
+            wall_ghost = tag != FLUID
+            if ti.static(self.symmetric):  # an image is fluid (and level with its source)
+                wall_ghost = wall_ghost and tag != SYMMETRY_GHOST
+            if wall_ghost:
+                wall_accel = plate_accel if tag >= PLATE_GHOST else 0.0  # downward
+                dz = self.p.position[i][self.dim - 1] - self.p.position[s][self.dim - 1]
+                p += rho * (wall_accel - self.gravity) * dz  # Eq. 8.4
+        if ti.static(self.riemann_plate):
+            if tag >= PLATE_GHOST and plate_wall:
+                if ti.static(self.symmetric):  # a twin's ghost: the twin's Riemann problem
+                    x_s, u_s = self.bnd.source_twin(i, s)
+                    p = self.riemann_ghost_pressure_at(i, x_s, u_s, rho, p, self.mirror_plate, c)
+                else:
+                    p = self.riemann_ghost_pressure(i, s, rho, p, self.mirror_plate, c)
+        if ti.static(self.riemann_tank):
+            if tag == TANK_GHOST:  # the tank's ghosts always carry the mirror
+                if ti.static(self.symmetric):
+                    x_s, u_s = self.bnd.source_twin(i, s)
+                    p = self.riemann_ghost_pressure_at(i, x_s, u_s, rho, p, True, c)
+                else:
+                    p = self.riemann_ghost_pressure(i, s, rho, p, True, c)
+        return p
 
     @ti.func
     def riemann_ghost_pressure(self, ghost, source, rho, p, mirrored: ti.template(), c0):
@@ -283,16 +367,16 @@ class FluidModel:
 
     @ti.func
     def pair_terms(self, k, j, x_ij, r2, ui, rho_i, inv_rho_i, p_i):
-        """Pair (i = slot k, j)'s terms, before the factor m: continuity f u_ij . x_ij and
-        momentum for i, and the delta-SPH sums of i and of j. For j the continuity term is
-        the same and the momentum term its opposite."""
+        """Pair (i = slot k, j)'s terms, before the factor m: continuity and momentum for i, and
+        the delta-SPH sums of i and of j. For j the continuity term is the same and the momentum
+        term its opposite."""
         f = wendland_f(ti.sqrt(r2) / self.h, self.a_d, self.h)  # grad W = f x_ij
         u_ij = ui - self.p.velocity_s[j]
         inv_rho_j = self.p.inv_density_s[j]
-        continuity = f * u_ij.dot(x_ij)  # Eq. 4.1
-        momentum = -((p_i + self.p.pressure_s[j]) * inv_rho_i * inv_rho_j * f) * x_ij  # Eq. 5.1, pressure
-        if ti.static(self.viscous):  # Eq. 5.2, Morris: mu_i + mu_j = nu (rho_i + rho_j)
-            momentum += (self.nu * (inv_rho_i + inv_rho_j) * f * r2 / (r2 + self.eta2)) * u_ij
+        continuity = continuity_term(f, u_ij, x_ij)  # Eq. 4.1
+        momentum = pressure_term(p_i, self.p.pressure_s[j], inv_rho_i, inv_rho_j, f, x_ij)  # Eq. 5.1
+        if ti.static(self.viscous):  # Eq. 5.2
+            momentum += morris_viscosity_term(self.nu, inv_rho_i, inv_rho_j, f, r2, self.eta2, u_ij)
         if ti.static(self.alpha > 0):  # Eq. 10.3, Monaghan's artificial viscosity
             approach = u_ij.dot(x_ij)
             if approach < 0.0:
@@ -302,46 +386,60 @@ class FluidModel:
         diffusion_i = 0.0
         diffusion_j = 0.0
         if ti.static(self.riemann_eta > 0):  # Eq. 10.6: dissipation in compression only
-            # written without branches: whether a pair compresses is a coin toss for the
-            # CPU's branch predictor, and a mispredicted branch costs more than the term
-            jump = -u_ij.dot(x_ij) / ti.sqrt(r2)  # u_L - u_R along the line from i to j
-            compression = ti.max(jump, 0.0)
-            skip = r2 <= 0.0  # (coincident particles: no direction)
-            if ti.static(self.riemann_plate):  # a Riemann wall already solves the pair with its ghost
-                skip = skip or self.p.tag_s[j] >= PLATE_GHOST
-            if ti.static(self.riemann_tank):
-                skip = skip or self.p.tag_s[j] == TANK_GHOST
-            beta = ti.min(self.riemann_eta * compression, self.acoustic.c0[None])
-            rho_bar = 0.5 * (rho_i + self.p.density_s[j])
-            momentum -= ti.select(skip, 0.0, beta * rho_bar * compression * inv_rho_i * inv_rho_j * f) * x_ij
+            momentum -= riemann_dissipation_term(self.riemann_eta, self.acoustic.c0[None], rho_i,
+                                                 self.p.density_s[j], inv_rho_i, inv_rho_j, f, u_ij, x_ij, r2,
+                                                 self.riemann_skip(j, r2))
         if ti.static(self.diffusive):  # Eq. 10.2, delta-SPH
-            gap = self.p.density_s[j] - rho_i
-            if ti.static(self.hydrostatic_diffusion):  # Eq. 10.5: fluid pairs, less the still tank's gap
-                gap -= self.acoustic.hydrostatic_gradient[None] * x_ij[self.dim - 1]
-                if ti.static(self.symmetric):  # a symmetry image is its fluid twin
-                    if self.p.tag_s[j] != FLUID and self.p.tag_s[j] != SYMMETRY_GHOST:
-                        gap = 0.0
-                else:
-                    if self.p.tag_s[j] != FLUID:
-                        gap = 0.0
+            gap = self.diffusion_gap(j, rho_i, x_ij, self.acoustic.hydrostatic_gradient[None])
             diffusion_i = -gap * f * inv_rho_j
             diffusion_j = gap * f * inv_rho_i
         return continuity, momentum, diffusion_i, diffusion_j
 
     @ti.func
+    def riemann_skip(self, j, r2):
+        """Does pair (., j) go without the Riemann dissipation (Eq. 10.6)? Coincident particles
+        (no direction), and a ghost of a Riemann wall, which already solves the pair."""
+        skip = r2 <= 0.0
+        if ti.static(self.riemann_plate):
+            skip = skip or self.p.tag_s[j] >= PLATE_GHOST
+        if ti.static(self.riemann_tank):
+            skip = skip or self.p.tag_s[j] == TANK_GHOST
+        return skip
+
+    @ti.func
+    def diffusion_gap(self, j, rho_i, x_ij, hydrostatic_gradient):
+        """rho_j - rho_i of delta-SPH's pair (Eq. 10.2); with Fourtakas' form, less the still
+        tank's difference d rho / dz x_ij,z, and between fluid particles only (Eq. 10.5)."""
+        gap = self.p.density_s[j] - rho_i
+        if ti.static(self.hydrostatic_diffusion):
+            gap -= hydrostatic_gradient * x_ij[self.dim - 1]
+            if ti.static(self.symmetric):  # a symmetry image is its fluid twin
+                if self.p.tag_s[j] != FLUID and self.p.tag_s[j] != SYMMETRY_GHOST:
+                    gap = 0.0
+            else:
+                if self.p.tag_s[j] != FLUID:
+                    gap = 0.0
+        return gap
+
+    @ti.func
     def finish_rates(self, k, continuity, momentum, diffusion, g, max_speed2: ti.template(),
                      max_accel2: ti.template()):
         """Slot k's sums into its particle's density rate and acceleration; the maxima for dt."""
-        ui = self.p.velocity_s[k]
         acc = momentum * self.mass + g
         drho = continuity
         if ti.static(self.diffusive):
             drho += self.acoustic.diffusion[None] * diffusion
+        self.store_rates(k, drho * self.mass, acc, max_speed2, max_accel2)
+
+    @ti.func
+    def store_rates(self, k, drho, acc, max_speed2: ti.template(), max_accel2: ti.template()):
+        """Fluid slot k's density rate and acceleration into its particle; the maxima for dt."""
         i = self.grid.sorted_id[k]
-        self.p.density_rate[i] = drho * self.mass
+        self.p.density_rate[i] = drho
         self.p.acceleration[i] = acc
         # read before the atomic: most particles do not raise the maximum, and an atomic
         # on one shared word from every thread costs more than the read
+        ui = self.p.velocity_s[k]
         speed2 = ui.dot(ui)
         accel2 = acc.dot(acc)
         if speed2 > max_speed2[None]:
@@ -529,21 +627,22 @@ class FluidModel:
 
         Returns (pressure, volume_sum); pressure is 0 (gauge) where the volume sum is below
         `min_volume_fraction`, i.e. where the kernel sees no water."""
-        return self.interpolate_over(x, plate_bottom, False)
+        return self.interpolate_over(x, plate_bottom, self.interpolation_volume)
 
     @ti.func
     def interpolate_water(self, x, plate_bottom):
-        """The pictures' pressure field: `interpolate` over the water alone (air.TwoPhaseFluid
-        leaves its air out; a single-phase fluid is all water)."""
-        return self.interpolate_over(x, plate_bottom, True)
+        """The pictures' pressure field: `interpolate` over the water alone (all of a
+        single-phase fluid; air.AirPhase leaves its air out)."""
+        return self.interpolate_over(x, plate_bottom, self.interpolation_volume)
 
     @ti.func
-    def interpolation_volume(self, j, water_only: ti.template()):
+    def interpolation_volume(self, j):
         """Sorted slot j's volume m / rho_j in the interpolation (Eq. 11.1)."""
         return self.mass * self.p.inv_density_s[j]
 
     @ti.func
-    def interpolate_over(self, x, plate_bottom, water_only: ti.template()):
+    def interpolate_over(self, x, plate_bottom, volume: ti.template()):
+        """Eq. 11.1 at point x, each neighbour j weighted by volume(j) (its m_j / rho_j)."""
         lo, hi = self.plate_box_or_empty(plate_bottom)
         weighted = 0.0
         volume_sum = 0.0
@@ -561,7 +660,7 @@ class FluidModel:
                     if ti.static(self.has_plate):
                         seen = self.bnd.visible(x, x_j, self.p.tag_s[j], lo, hi)
                     if seen:
-                        vw = self.interpolation_volume(j, water_only) * wendland_w(ti.sqrt(r2) / self.h, self.a_d)
+                        vw = volume(j) * wendland_w(ti.sqrt(r2) / self.h, self.a_d)
                         weighted += self.p.pressure_s[j] * vw
                         volume_sum += vw
         value = 0.0

@@ -97,13 +97,14 @@ class TimeStepper:
     to read; `position_at_build` and `max_drift2` belong to the neighbour lists, whose drift
     each accepted state updates."""
 
-    def __init__(self, scene, particles, fluid, boundaries, position_at_build, max_drift2):
-        self.particles, self.fluid, self.boundaries = particles, fluid, boundaries
+    def __init__(self, scene, particles, fluid, phases, boundaries, position_at_build, max_drift2):
+        """fluid: the water (fluid.FluidModel), whose rates sweep raises the step's maxima;
+        phases: what answers a particle's phase's questions (Simulation.phases)."""
+        self.particles, self.fluid, self.phases, self.boundaries = particles, fluid, phases, boundaries
         self.position_at_build, self.max_drift2 = position_at_build, max_drift2
         real, dim, n = particles.real, scene.dim, particles.n_fluid
         self.dim = dim
-        self.max_speed2 = ti.field(real, ())
-        self.max_accel2 = ti.field(real, ())
+        self.max_speed2, self.max_accel2 = fluid.max_speed2, fluid.max_accel2
         self.dt_field = ti.field(real, ())
         self.health = ti.field(ti.i32, 4)
         self.verlet = scene.time.scheme == "verlet"
@@ -144,7 +145,7 @@ class TimeStepper:
         for _ in range(1):
             speed = ti.sqrt(self.max_speed2[None])
             accel = ti.sqrt(self.max_accel2[None])
-            dt = self.h / (self.fluid.sound_speed_bound() + speed)  # Eq. 9.3
+            dt = self.h / (self.phases.sound_speed_bound() + speed)  # Eq. 9.3
             if accel > 0.0:
                 dt = ti.min(dt, ti.sqrt(self.h / accel))
             dt *= self.cfl
@@ -201,7 +202,7 @@ class TimeStepper:
                 self.density_n[i] = p.density[i]
                 x, u, rho = symplectic_predict(p.position[i], p.velocity[i], p.density[i],
                                                p.acceleration[i], p.density_rate[i], half)
-                rho = self.fluid.floor_density(i, rho)
+                rho = self.phases.floor_density(i, rho)
                 p.position[i] = x
                 p.velocity[i] = u
                 p.density[i] = rho
@@ -241,15 +242,15 @@ class TimeStepper:
         """Particle i's new state, after the cavitation floor and the health checks (§13): kept
         out of the walls and the plate, retired above the domain, stored."""
         p = self.particles
-        rho = self.fluid.floor_density(i, rho)  # Eq. 10.1
+        rho = self.phases.floor_density(i, rho)  # Eq. 10.1
         finite = rho == rho and ti.abs(rho) < 1e30
         for a in ti.static(range(self.dim)):
             finite = finite and x[a] == x[a] and ti.abs(x[a]) < 1e30 and u1[a] == u1[a]
         if not finite:
             self.flag(NOT_FINITE, i)
-        elif self.fluid.density_out_of_band(i, rho, self.max_density_deviation):
+        elif self.phases.density_out_of_band(i, rho, self.max_density_deviation):
             self.flag(DENSITY, i)
-        elif self.fluid.particle_pressure(i, rho) > cap:
+        elif self.phases.particle_pressure(i, rho) > cap:
             self.flag(PRESSURE, i)
         else:
             x, u1, through = self.boundaries.keep_out_of_tank_walls(x, u1)

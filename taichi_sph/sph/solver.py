@@ -1,9 +1,13 @@
 """One WCSPH step, and the Simulation that owns the state.
 
-A step, all on the device in one kernel launch (no Python between the passes):
+A step, all on the device in one kernel launch (no Python between the passes, passes.py):
 
     move ghosts -> gather -> [Shepard filter, every N steps] -> rates
                 -> probes -> time step -> integrate (+ blow-up checks, + how far particles moved)
+
+The gather, the filter and the rates are the bodies' passes: the water's (fluid.FluidModel),
+and the air's where the scene has one (air.AirPhase, which joins the water's gather and takes
+over its filter and rates with sweeps of both phases); the rest are the Simulation's own.
 
 preceded, when the neighbour lists are due, by a second launch that rebuilds them:
 
@@ -36,9 +40,10 @@ import numpy as np
 import taichi as ti
 
 from taichi_sph.platform import backend
-from taichi_sph.sph import air
+from taichi_sph.sph import passes
+from taichi_sph.sph.air import AirPhase
 from taichi_sph.sph.boundary import Boundaries
-from taichi_sph.sph.fluid import FluidModel
+from taichi_sph.sph.fluid import SCHEDULES, FluidModel
 from taichi_sph.sph.health import (  # noqa: F401  (BlowUp and the codes are part of the solver's face)
     DENSITY,
     DT_COLLAPSE,
@@ -56,6 +61,7 @@ from taichi_sph.sph.health import (  # noqa: F401  (BlowUp and the codes are par
 from taichi_sph.sph.integrators import TimeStepper
 from taichi_sph.sph.neighbours import NeighbourGrid, NeighbourLists
 from taichi_sph.sph.particles import FLUID, RETIRED, Particles, key_stride
+from taichi_sph.sph.passes import LAGGED_PASSES, PRIME_PASSES, STEP_PASSES, SYMPLECTIC_PASSES  # noqa: F401
 from taichi_sph.sph.probes import ProbeSet
 
 # the neighbour lists' pool, in the lattice's neighbours within 2h + skin a row (see Simulation)
@@ -67,30 +73,26 @@ WATER_CROWDING_GPU = 1.4
 STATUS_CODE, STATUS_PARTICLE, STATUS_FLAGS, STATUS_RETIRED, STATUS_DT, STATUS_DRIFT2 = range(6)
 STATUS_SIZE = 6
 
-# The step's passes, in order (docs/physics.md §9.1). The fused step runs them in one kernel;
-# the benchmark runs each as its own kernel to time it (Simulation.step(timer=...)).
-STEP_PASSES = ("ghosts", "gather", "shepard", "rates", "probes", "integrate")
-# The symplectic scheme's two stages (Eq. 9.4): the passes at state n, then ghosts, gather and
-# rates again at the half step n + 1/2 ("...2"), and the corrector. Each name times as its first
-# part (bench: "ghosts2" counts as "ghosts").
-SYMPLECTIC_PASSES = ("ghosts", "gather", "shepard", "rates", "probes", "predict",
-                     "ghosts2", "gather2", "rates2", "correct")
-# The lagged symplectic scheme (time.scheme = "symplectic1", Eq. 9.5): one sweep per step, at
-# the half step. "predict1" chooses dt and predicts n + 1/2 with the rates of the previous
-# step's sweep; the probes sample the half step ("probes2"). Its first step after a start or a
-# load without those rates is preceded by PRIME_PASSES, a sweep at state n that supplies them.
-LAGGED_PASSES = ("predict1", "ghosts2", "gather2", "rates2", "probes2", "correct")
-PRIME_PASSES = ("ghosts", "gather", "rates")
+
+def body_types(scene) -> tuple[type, ...]:
+    """The scene's bodies, in slot order (passes.py): the water, then the air where it has one."""
+    return (FluidModel,) if scene.air is None else (FluidModel, AirPhase)
 
 
-# every pass, numbered: the kernels take a pass by its number (an int template argument)
-ALL_PASSES = tuple(dict.fromkeys(STEP_PASSES + SYMPLECTIC_PASSES + LAGGED_PASSES))
-PRIME_CODES = tuple(ALL_PASSES.index(name) for name in PRIME_PASSES)
+def initial_state(scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions, velocities and densities of every fluid slot at t = 0, body after body."""
+    parts = [body.initial_state(scene) for body in body_types(scene)]
+    return tuple(np.concatenate([part[q] for part in parts]) for q in range(3))
 
 
-def pass_phase(name: str) -> str:
-    """The benchmark phase a pass counts in (its name without the stage suffix)."""
-    return {"predict": "integrate", "predict1": "integrate", "correct": "integrate"}.get(name, name.rstrip("2"))
+def frame_pressure(scene, density: np.ndarray) -> np.ndarray:
+    """Gauge pressure of every fluid slot from its body's equation of state."""
+    parts, start = [], 0
+    for body in body_types(scene):
+        end = start + body.slot_count(scene)
+        parts.append(body.frame_pressure(scene, density[start:end]))
+        start = end
+    return np.concatenate(parts)
 
 
 @dataclass
@@ -103,7 +105,7 @@ def ghost_capacity_for(scene) -> int:
     symmetry planes, resolution.symmetry), plus the plate's faces swept by a full kernel
     support (for each subset of the planes: the twins' plate ghosts), plus slack; overflow
     stops the run."""
-    pos = scene.fluid_lattice() if scene.air is None else air.initial_state(scene)[0]
+    pos = initial_state(scene)[0]
     support = 2 * scene.h
     low = scene.domain_low + (0.0,)
     near = np.zeros((len(pos), scene.dim), dtype=bool)
@@ -171,18 +173,25 @@ class Simulation:
         # (NeighbourLists): plate3d's rows average 0.9 of them at most through the impact, its
         # longest 1.56; a GPU's slices of 32 rows are padded to their longest row, hence more
         crowding = WATER_CROWDING_GPU if self.backend.is_gpu else WATER_CROWDING
-        if scene.air is not None:  # the air's compression (air.max_compression)
-            crowding = max(crowding, scene.air.max_compression)
+        types = body_types(scene)
+        crowding = max([crowding] + [body.crowding(scene) for body in types[1:]])  # a further phase's own
         self.lists = NeighbourLists(self.grid, support + self.skin, scene.resolution.dx, self.particles.capacity,
                                     self.particles.n_fluid, column_major=self.backend.is_gpu, crowding=crowding)
         self.boundaries = Boundaries(scene, self.particles)
         # each pair once on a CPU, where threads are few and float atomics dear; each pair
         # from both sides on a GPU, where one thread per particle needs no coordination
+        schedules = [s for s in SCHEDULES if all(s in getattr(body, "schedules", SCHEDULES) for body in types)]
         if schedule is None:
-            schedule = "full" if self.backend.is_gpu else "striped"
-        model = FluidModel if scene.air is None else air.TwoPhaseFluid  # the air phase: its own model
-        self.fluid = model(scene, self.particles, self.grid, self.lists, self.boundaries, schedule)
-        self.probes = ProbeSet.named(scene, self.fluid)
+            schedule = "full" if self.backend.is_gpu or "striped" not in schedules else "striped"
+        elif schedule not in schedules:
+            raise ValueError(f"schedule = {schedule!r}: this scene's bodies sweep with {', '.join(schedules)}")
+        # the bodies (passes.py): the water, and each further phase with its relations to those before it
+        self.fluid = FluidModel(scene, self.particles, self.grid, self.lists, self.boundaries, schedule)
+        self.bodies = (self.fluid,) + tuple(body(scene, self.fluid) for body in types[1:])
+        # what the integrators, probes and pictures ask of a particle's phase: the last body
+        # answers for its own phase and for those before it
+        self.phases = self.bodies[-1]
+        self.probes = ProbeSet.named(scene, self.phases)
 
         # what the host reads after each step, written by the step kernel into a host array
         # (one transfer, not one per value): the health, dt and the largest squared drift
@@ -192,8 +201,8 @@ class Simulation:
         self.position_at_build = ti.Vector.field(scene.dim, self.real, self.particles.n_fluid)
         self.max_drift2 = ti.field(self.real, ())
         # the time step, the integrators' updates and the health checks of the new state
-        self.stepper = TimeStepper(scene, self.particles, self.fluid, self.boundaries, self.position_at_build,
-                                   self.max_drift2)
+        self.stepper = TimeStepper(scene, self.particles, self.fluid, self.phases, self.boundaries,
+                                   self.position_at_build, self.max_drift2)
         # the stepper's fields the step's other passes and the host read
         self.max_speed2, self.max_accel2 = self.stepper.max_speed2, self.stepper.max_accel2
         self.dt_field, self.health = self.stepper.dt_field, self.stepper.health
@@ -205,8 +214,14 @@ class Simulation:
         self.verlet = self.stepper.verlet
         self.symplectic = self.stepper.symplectic
         self.lagged = self.stepper.lagged
-        self.passes = SYMPLECTIC_PASSES if self.symplectic else LAGGED_PASSES if self.lagged else STEP_PASSES
-        self.pass_codes = tuple(ALL_PASSES.index(name) for name in self.passes)
+        roles = SYMPLECTIC_PASSES if self.symplectic else LAGGED_PASSES if self.lagged else STEP_PASSES
+        core = dict(ghosts=self.ghosts_pass, ghosts2=self.ghosts2_pass, probes=self.probes_pass,
+                    probes2=self.probes2_pass, integrate=self.integrate_pass, predict=self.predict_pass,
+                    predict1=self.predict1_pass, correct=self.correct_pass)
+        self.passes = passes.build(roles, core, self.bodies)  # the step, in order
+        self.prime_passes = passes.build(PRIME_PASSES, core, self.bodies)  # the lagged scheme's first sweep
+        self.gather_passes = passes.build(("gather",), core, self.bodies)  # the list build's and the renderer's
+        self.pass_names = tuple(p.name for p in self.passes)
         self.verlet_euler_every = scene.time.verlet_euler_every
         self.has_plate = scene.plate is not None
         self.shepard_every = scene.time.shepard_every
@@ -223,9 +238,9 @@ class Simulation:
 
     # -- state ----------------------------------------------------------------------------
     def reset(self) -> None:
-        """The scene's initial state: the lattice with hydrostatic densities, the water at rest
-        or at fluid.initial_speed, the air (if any) at rest (air.initial_state)."""
-        pos, velocity, rho = air.initial_state(self.scene)
+        """The scene's initial state, each body's (initial_state): the lattice with hydrostatic
+        densities, the water at rest or at fluid.initial_speed, the air (if any) at rest."""
+        pos, velocity, rho = initial_state(self.scene)
         self.set_state(pos, velocity, rho, np.full(len(pos), FLUID, dtype=np.int32), time=0.0, step=0)
 
     def set_state(self, position, velocity, density, tag, time: float, step: int,
@@ -312,7 +327,7 @@ class Simulation:
         With resolution.symmetry, the whole tank's: the computed particles, then their twins
         across each non-empty subset of the planes (mirror_frame)."""
         st = self.state()
-        pressure = air.frame_pressure(self.scene, st["density"].astype(float))
+        pressure = frame_pressure(self.scene, st["density"].astype(float))
         frame = dict(position=st["position"], velocity=st["velocity"], density=st["density"],
                      pressure=pressure.astype(self.np_real), active=(st["tag"] == FLUID).astype(np.uint8))
         if self.scene.symmetry_axes:
@@ -325,7 +340,13 @@ class Simulation:
         """Ghosts moved to the current state and every slot gathered into the sorted order
         (shared by the step and the renderer); the lists must be valid."""
         self.boundaries.refresh_ghosts(plate_bottom, plate_speed, True)
-        self.fluid.gather(plate_accel)
+        self.gather(plate_bottom, plate_speed, plate_accel)
+
+    @ti.func
+    def gather(self, plate_bottom, plate_speed, plate_accel):
+        """Every slot into the sorted order, with its density and pressure: the bodies' gathers."""
+        for q in ti.static(range(len(self.gather_passes))):
+            self.gather_passes[q].run(plate_bottom, plate_speed, plate_accel, 0, 0, self.health)
 
     @ti.kernel
     def _measure_drift(self):
@@ -345,7 +366,7 @@ class Simulation:
         self.boundaries.make_ghosts(plate_bottom, 0.5 * self.skin)
         self.boundaries.refresh_ghosts(plate_bottom, plate_speed, False)
         self.grid.build(p.position, p.tag, RETIRED, p.key, p.n_total())
-        self.fluid.gather(plate_accel)
+        self.gather(plate_bottom, plate_speed, plate_accel)
         self.lists.build(p.position_s, p.tag_s, FLUID, p.n_total())
         for i in range(p.n_fluid):
             self.position_at_build[i] = p.position[i]
@@ -363,49 +384,70 @@ class Simulation:
             status[STATUS_DT] = self.dt_field[None]
             status[STATUS_DRIFT2] = self.max_drift2[None]
 
+    # the Simulation's own passes (passes.CORE_ROLES): run(plate_bottom, plate_speed,
+    # plate_accel, probe_row, euler_step, status), as the bodies' passes
     @ti.func
-    def step_pass(self, code: ti.template(), plate_bottom, plate_speed, plate_accel, probe_row, euler_step,
-                 status: ti.template()):
-        """Pass ALL_PASSES[code] of STEP_PASSES or SYMPLECTIC_PASSES (chosen at compile time)."""
-        if ti.static(ALL_PASSES[code] == "ghosts"):  # also starts the step's maxima
-            ti.loop_config(serialize=True)  # on the launching thread: no wake-up of the pool
-            for _ in range(1):
-                self.max_speed2[None] = 0.0
-                self.max_accel2[None] = 0.0
-                self.max_drift2[None] = 0.0
-            self.boundaries.refresh_ghosts(plate_bottom, plate_speed, True)
-        if ti.static(ALL_PASSES[code] == "ghosts2"):  # the plate at the half step
-            self.boundaries.refresh_ghosts(self.half_step_bottom(plate_bottom, plate_speed), plate_speed, True)
-        if ti.static(ALL_PASSES[code] == "gather" or ALL_PASSES[code] == "gather2"):
-            self.fluid.gather(plate_accel)
-        if ti.static(ALL_PASSES[code] == "shepard"):  # every time.shepard_every steps (shepard_due)
-            self.fluid.shepard(plate_bottom)
-            self.fluid.gather_density(plate_accel)
-        if ti.static(ALL_PASSES[code] == "rates"):
-            self.fluid.rates(plate_bottom, self.max_speed2, self.max_accel2)
-        if ti.static(ALL_PASSES[code] == "rates2"):  # raises the maxima with the half step's (PRESSURE check)
-            self.fluid.rates(self.half_step_bottom(plate_bottom, plate_speed), self.max_speed2, self.max_accel2)
-        if ti.static(ALL_PASSES[code] == "probes" and self.probes.n_points > 0):
+    def start_maxima(self):
+        """The step's largest speed, acceleration and drift start from zero."""
+        ti.loop_config(serialize=True)  # on the launching thread: no wake-up of the pool
+        for _ in range(1):
+            self.max_speed2[None] = 0.0
+            self.max_accel2[None] = 0.0
+            self.max_drift2[None] = 0.0
+
+    @ti.func
+    def ghosts_pass(self, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status: ti.template()):
+        """The ghosts moved with the state; also starts the step's maxima."""
+        self.start_maxima()
+        self.boundaries.refresh_ghosts(plate_bottom, plate_speed, True)
+
+    @ti.func
+    def ghosts2_pass(self, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status: ti.template()):
+        """The ghosts moved with the half step's state and plate."""
+        self.boundaries.refresh_ghosts(self.half_step_bottom(plate_bottom, plate_speed), plate_speed, True)
+
+    @ti.func
+    def probes_pass(self, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status: ti.template()):
+        if ti.static(self.probes.n_points > 0):
             self.probes.sample(probe_row, plate_bottom)
-        if ti.static(ALL_PASSES[code] == "integrate"):
-            self.stepper.choose_dt()
-            self.stepper.integrate(plate_bottom, plate_speed, euler_step)
-            self.write_status(status)
-        if ti.static(ALL_PASSES[code] == "probes2" and self.probes.n_points > 0):  # the half step
+
+    @ti.func
+    def probes2_pass(self, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status: ti.template()):
+        """The probes at the half step."""
+        if ti.static(self.probes.n_points > 0):
             self.probes.sample(probe_row, self.half_step_bottom(plate_bottom, plate_speed))
-        if ti.static(ALL_PASSES[code] == "predict1"):  # also starts the step's maxima
-            ti.loop_config(serialize=True)  # on the launching thread: no wake-up of the pool
-            for _ in range(1):
-                self.max_speed2[None] = 0.0
-                self.max_accel2[None] = 0.0
-                self.max_drift2[None] = 0.0
-            self.stepper.predict_lagged()
-        if ti.static(ALL_PASSES[code] == "predict"):
-            self.stepper.choose_dt()
-            self.stepper.predict()
-        if ti.static(ALL_PASSES[code] == "correct"):
-            self.stepper.correct(plate_bottom, plate_speed)
-            self.write_status(status)
+
+    @ti.func
+    def integrate_pass(self, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status: ti.template()):
+        self.stepper.choose_dt()
+        self.stepper.integrate(plate_bottom, plate_speed, euler_step)
+        self.write_status(status)
+
+    @ti.func
+    def predict1_pass(self, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status: ti.template()):
+        """The lagged scheme's predictor (Eq. 9.5); also starts the step's maxima."""
+        self.start_maxima()
+        self.stepper.predict_lagged()
+
+    @ti.func
+    def predict_pass(self, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status: ti.template()):
+        self.stepper.choose_dt()
+        self.stepper.predict()
+
+    @ti.func
+    def correct_pass(self, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status: ti.template()):
+        self.stepper.correct(plate_bottom, plate_speed)
+        self.write_status(status)
+
+    @ti.func
+    def run_step_pass(self, step_pass: ti.template(), plate_bottom, plate_speed, plate_accel, probe_row, euler_step,
+                      status: ti.template()):
+        """One pass; a body's second-stage pass with the plate at the half step."""
+        if ti.static(step_pass.half_step):
+            step_pass.run(self.half_step_bottom(plate_bottom, plate_speed), plate_speed, plate_accel, probe_row,
+                          euler_step, status)
+        else:
+            step_pass.run(plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status)
 
     @ti.func
     def half_step_bottom(self, plate_bottom, plate_speed):
@@ -416,30 +458,31 @@ class Simulation:
     @ti.kernel
     def _step(self, plate_bottom: float, plate_speed: float, plate_accel: float, probe_row: ti.i32,
               euler_step: ti.i32, shepard: ti.template(), status: ti.types.ndarray(ndim=1)):
-        for code in ti.static(self.pass_codes):
-            if ti.static(ALL_PASSES[code] != "shepard" or shepard):
-                self.step_pass(code, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status)
+        for q in ti.static(range(len(self.passes))):
+            if ti.static(self.passes[q].phase != "shepard" or shepard):
+                self.run_step_pass(self.passes[q], plate_bottom, plate_speed, plate_accel, probe_row, euler_step,
+                                   status)
 
     @ti.kernel
-    def _pass(self, code: ti.template(), plate_bottom: float, plate_speed: float, plate_accel: float,
+    def _pass(self, q: ti.template(), plate_bottom: float, plate_speed: float, plate_accel: float,
               probe_row: ti.i32, euler_step: ti.i32, status: ti.types.ndarray(ndim=1)):
-        """One pass as its own kernel, for the benchmark's time split."""
-        self.step_pass(code, plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status)
+        """Pass q of the step as its own kernel, for the benchmark's time split."""
+        self.run_step_pass(self.passes[q], plate_bottom, plate_speed, plate_accel, probe_row, euler_step, status)
 
     @ti.kernel
     def _prime(self, plate_bottom: float, plate_speed: float, plate_accel: float, probe_row: ti.i32,
                status: ti.types.ndarray(ndim=1)):
         """PRIME_PASSES in one kernel: the rates at state n, for the lagged scheme's first predictor."""
-        for code in ti.static(PRIME_CODES):
-            self.step_pass(code, plate_bottom, plate_speed, plate_accel, probe_row, 0, status)
+        for q in ti.static(range(len(self.prime_passes))):
+            self.run_step_pass(self.prime_passes[q], plate_bottom, plate_speed, plate_accel, probe_row, 0, status)
 
     def run_pass(self, name: str) -> None:
-        """Run one of STEP_PASSES alone on the current state, with the plate where the
-        current time puts it (tests and diagnostics; prepare_sorted() first)."""
-        if name not in self.passes:
-            raise ValueError(f"pass {name!r}: expected one of {', '.join(self.passes)}")
+        """Run one of the step's passes (pass_names) alone on the current state, with the plate
+        where the current time puts it (tests and diagnostics; prepare_sorted() first)."""
+        if name not in self.pass_names:
+            raise ValueError(f"pass {name!r}: expected one of {', '.join(self.pass_names)}")
         bottom, speed, accel = self.plate_motion(self.time)
-        self._pass(ALL_PASSES.index(name), bottom, speed, accel, self.probe_rows, 0, self._status)
+        self._pass(self.pass_names.index(name), bottom, speed, accel, self.probe_rows, 0, self._status)
 
     @ti.kernel
     def _prepare(self, plate_bottom: float, plate_speed: float, plate_accel: float):
@@ -447,12 +490,12 @@ class Simulation:
 
     def _run_phases(self, bottom, speed, accel, row, euler_step, shepard, timer) -> None:
         """One step as separate kernels, each timed with a device sync: timer(name, seconds)."""
-        for name in self.passes:
-            if name != "shepard" or shepard:
+        for q, step_pass in enumerate(self.passes):
+            if step_pass.phase != "shepard" or shepard:
                 start = time.perf_counter()
-                self._pass(ALL_PASSES.index(name), bottom, speed, accel, row, euler_step, self._status)
+                self._pass(q, bottom, speed, accel, row, euler_step, self._status)
                 ti.sync()
-                timer(pass_phase(name), time.perf_counter() - start)
+                timer(step_pass.phase, time.perf_counter() - start)
 
     @ti.kernel
     def _count_pairs(self, plate_bottom: float) -> ti.i64:
@@ -583,7 +626,7 @@ class Simulation:
         """Bytes of the fields this simulation allocated on the device."""
         real = 4 if self.real == ti.f32 else 8
         return (self.particles.memory_bytes() + self.grid.memory_bytes() + self.lists.memory_bytes()
-                + self.fluid.memory_bytes()
+                + sum(body.memory_bytes() for body in self.bodies)
                 + real * self.dim * self.particles.n_fluid)  # position_at_build
 
     def counts(self) -> dict[str, int]:
