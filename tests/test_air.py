@@ -85,6 +85,28 @@ def test_interface_riemann_state_is_the_soft_phase_pressure_and_the_stiff_phase_
 # -- the scene keys ----------------------------------------------------------------------
 
 
+@pytest.mark.quick
+def test_the_air_local_sound_speed_is_the_adiabatic_one_and_its_twin(cpu):
+    """c_a(rho) = sqrt(gamma (p0 + p) / rho), the interface's impedance rho c and the limiter's
+    cap at each particle's density (docs/physics.md §15.2); the kernels' against the numpy twin."""
+    import taichi as ti
+
+    rho = np.array([0.6, 1.2, 2.4, 3.0], dtype=np.float32)
+    c = air.air_local_sound_speed_np(rho, 1.2, P0, 1.4)
+    assert c[1] == pytest.approx(air.air_sound_speed(1.2, P0, 1.4))
+    assert c == pytest.approx(np.sqrt(1.4 * (P0 + air.air_pressure_np(rho, 1.2, P0, 1.4)) / rho))
+    sim = solver.Simulation(load_air("plate2d_air", "resolution.dx=0.02"))
+
+    @ti.kernel
+    def local_c(phase: ti.template(), rho: ti.types.ndarray(), out: ti.types.ndarray()):
+        for q in range(rho.shape[0]):
+            out[q] = phase.air_local_sound_speed(rho[q])
+
+    out = np.zeros_like(rho)
+    local_c(sim.phases, rho, out)
+    assert out == pytest.approx(c, rel=1e-6)
+
+
 def load_air(name, *overrides):
     return scene.load(SCENES / f"{name}.toml", list(overrides))
 

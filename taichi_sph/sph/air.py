@@ -25,20 +25,23 @@ atmosphere's pressure p0 (so the edge of the air region is the atmosphere):
     air     p = p0 ((rho / rho_a)^gamma - 1),  gamma = 1.4, c_a^2 = gamma p0 / rho_a       (Eq. 15.3)
 
 Pairs of one phase keep the single-phase forms (Eq. 4.1, 5.1, 5.2, 10.2, 10.6) with that
-phase's mass. A pair across the interface is solved as the acoustic Riemann problem between
-the two (Rezavand, Zhang & Hu 2020, as SPHinXsys' multi-phase Riemann integration), with the
-phases' reference impedances Z = rho0 c:
+phase's mass; the Riemann limiter's cap (Eq. 10.6) is the pair's mean local sound speed. A pair
+across the interface is solved as the acoustic Riemann problem between the two (Rezavand,
+Zhang & Hu 2020, as SPHinXsys' multi-phase Riemann integration), each side with its own
+impedance Z = rho c, at its density and its local sound speed (the water's c0, or the bubbly
+mixture's c(rho), Eq. 16.3; the air's c_a(rho) = c_a (rho / rho_a)^((gamma - 1) / 2)):
 
     p* = (Z_j p_i + Z_i p_j) / (Z_i + Z_j),   u* = (Z_i u_i + Z_j u_j) / (Z_i + Z_j)          (Eq. 15.4)
     d rho_i / dt += 2 rho_i V_j (u_i - u*) . grad_i W_ij = 2 rho_i V_j Z_j / (Z_i + Z_j) u_ij . grad_i W_ij
     d u_i / dt   -= 2 p* V_j / rho_i grad_i W_ij                                               (Eq. 15.5)
 
 so the water sees the air as a soft surface at the air's pressure (p* ~ p_air, Z_a / Z_w =
-3e-4) and the air sees the water as a moving wall (u* ~ u_water); the pair's forces are equal
-and opposite. Viscosity across the interface takes the harmonic mean of the two dynamic
-viscosities. The Shepard filter and density diffusion act within a phase; the cavitation
-floor on the water only. Every rate is computed from both sides of its pair (the "full"
-schedule): the mirror terms of the striped schedule are not antisymmetric across phases.
+3e-4 at rest) and the air sees the water as a moving wall (u* ~ u_water); the pair's forces are
+equal and opposite (p* is symmetric in the pair). Viscosity across the interface takes the
+harmonic mean of the two dynamic viscosities. The Shepard filter and density diffusion act
+within a phase; the cavitation floor on the water only. Every rate is computed from both
+sides of its pair (the "full" schedule): the mirror terms of the striped schedule are not
+antisymmetric across phases.
 """
 
 import math
@@ -65,6 +68,12 @@ def air_sound_speed(rho0: float, p0: float, gamma: float) -> float:
 def air_pressure_np(rho, rho0: float, p0: float, gamma: float):
     """The air's gauge pressure at density rho (Eq. 15.3; numpy twin of AirPhase.air_pressure)."""
     return p0 * ((np.asarray(rho) / rho0) ** gamma - 1.0)
+
+
+def air_local_sound_speed_np(rho, rho0: float, p0: float, gamma: float):
+    """The air's local sound speed c_a (rho / rho_a)^((gamma - 1) / 2) = sqrt(gamma (p0 + p) / rho)
+    (Eq. 15.6; numpy twin of AirPhase.air_local_sound_speed)."""
+    return air_sound_speed(rho0, p0, gamma) * (np.asarray(rho) / rho0) ** (0.5 * (gamma - 1.0))
 
 
 def air_density_np(p, rho0: float, p0: float, gamma: float):
@@ -113,11 +122,15 @@ class AirPhase:
         self.air_hydrostatic_gradient = a.rho0 * scene.fluid.gravity / self.air_c ** 2  # Eq. 10.5 with c_a
         self.viscous = a.viscosity > 0 or scene.fluid.viscosity > 0
         self.phase_s = ti.field(ti.i32, self.p.capacity)
+        # each sorted slot's local sound speed, its phase's at its density (the interface's
+        # impedances rho c, the Riemann limiter's cap, the air's Riemann wall)
+        self.sound_speed_s = ti.field(self.p.real, self.p.capacity)
         # a water particle nearer the plate's face than this is in contact: no air particle fits between
         self.contact_distance = scene.resolution.dx
 
     def memory_bytes(self) -> int:
-        return 4 * self.p.capacity
+        real = 4 if self.p.real == ti.f32 else 8
+        return (4 + real) * self.p.capacity
 
     # -- the body's slots ---------------------------------------------------------------------
     @staticmethod
@@ -155,6 +168,11 @@ class AirPhase:
         return eos.pressure(rho, self.air_rho0, self.air_p0, self.air_p0 / self.air_rho0, self.air_gamma)  # Eq. 15.3
 
     @ti.func
+    def air_local_sound_speed(self, rho):
+        """c_a (rho / rho_a)^((gamma - 1) / 2), the adiabatic air's sound speed at rho (Eq. 15.6)."""
+        return self.air_c * ti.pow(rho / self.air_rho0, 0.5 * (self.air_gamma - 1.0))
+
+    @ti.func
     def phase_pressure(self, rho, phase):
         p = 0.0
         if phase == AIR:
@@ -162,21 +180,6 @@ class AirPhase:
         else:
             p = self.water.pressure(rho)  # Eq. 3.1
         return p
-
-    @ti.func
-    def sound_speed(self, phase):
-        c = self.air_c
-        if phase == WATER:
-            c = self.water.acoustic.c0[None]
-        return c
-
-    @ti.func
-    def impedance(self, phase):
-        """The phase's reference impedance Z = rho0 c (Eq. 15.4)."""
-        z = self.air_rho0 * self.air_c
-        if phase == WATER:
-            z = self.water.rho0 * self.water.acoustic.c0[None]
-        return z
 
     @ti.func
     def phase_mass(self, phase):
@@ -258,9 +261,10 @@ class AirPhase:
     # -- gather ---------------------------------------------------------------------------------
     @ti.func
     def gather_phases(self, plate_accel):
-        """After the water's gather: each sorted slot's phase; an air slot's pressure by the
-        air's equation of state and the ghost rules with c_a (FluidModel.ghost_pressure); a
-        water particle's plate ghost out of contact a free mirror (dry_on_plate)."""
+        """After the water's gather: each sorted slot's phase and local sound speed (the water's
+        FluidModel.water_sound_speed, the air's air_local_sound_speed); an air slot's pressure by
+        the air's equation of state and the ghost rules with its c (FluidModel.ghost_pressure);
+        a water particle's plate ghost out of contact a free mirror (dry_on_plate)."""
         for k in range(self.p.n_total()):
             i = self.grid.sorted_id[k]
             tag = self.p.tag[i]
@@ -270,8 +274,12 @@ class AirPhase:
                 self.phase_s[k] = phase
                 rho = self.p.density[s]
                 if phase == AIR:
+                    c = self.air_local_sound_speed(rho)
+                    self.sound_speed_s[k] = c
                     self.p.pressure_s[k] = self.water.ghost_pressure(i, s, tag, rho, self.air_pressure(rho),
-                                                                     plate_accel, self.air_c, True)
+                                                                     plate_accel, c, True)
+                else:
+                    self.sound_speed_s[k] = self.water.water_sound_speed(rho)
                 if ti.static(self.water.has_plate):
                     if self.dry_on_plate(i):
                         self.p.velocity_s[k] = self.p.velocity[s]  # a free mirror: no wall
@@ -303,8 +311,10 @@ class AirPhase:
         for k in range(self.p.n_total()):
             if self.p.tag_s[k] == FLUID:
                 phase = self.phase_s[k]
-                acc = ti.Struct(ui=self.p.velocity_s[k], rho_i=self.p.density_s[k], inv_rho_i=self.p.inv_density_s[k],
-                                p_i=self.p.pressure_s[k], phase=phase, z_i=self.impedance(phase),
+                rho_i = self.p.density_s[k]
+                acc = ti.Struct(ui=self.p.velocity_s[k], rho_i=rho_i, inv_rho_i=self.p.inv_density_s[k],
+                                p_i=self.p.pressure_s[k], phase=phase, c_i=self.sound_speed_s[k],
+                                z_i=rho_i * self.sound_speed_s[k],
                                 continuity=0.0, momentum=ti.Vector.zero(self.p.real, self.dim), diffusion=0.0)
                 w.for_each_neighbour(k, lo, hi, False, self.add_pair_terms, acc)
                 drho = acc.continuity
@@ -327,12 +337,12 @@ class AirPhase:
         if phase_j == acc.phase:
             self.add_phase_terms(j, x_ij, r2, f, u_ij, inv_rho_j, m_j, acc)
         else:
-            self.add_interface_terms(j, x_ij, r2, f, u_ij, inv_rho_j, m_j, phase_j, acc)
+            self.add_interface_terms(j, x_ij, r2, f, u_ij, inv_rho_j, m_j, acc)
 
     @ti.func
     def add_phase_terms(self, j, x_ij, r2, f, u_ij, inv_rho_j, m_j, acc: ti.template()):
         """A pair of one phase: the water's equations (Eq. 4.1, 5.1, 5.2, 10.2, 10.6) with the
-        phase's mass m_j, nu and c."""
+        phase's mass m_j and nu, the Riemann limiter capped at the pair's mean local c."""
         w = self.water
         acc.continuity += continuity_term(m_j * f, u_ij, x_ij)  # Eq. 4.1
         momentum = pressure_term(acc.p_i, self.p.pressure_s[j], acc.inv_rho_i, inv_rho_j, f, x_ij)  # Eq. 5.1
@@ -341,8 +351,9 @@ class AirPhase:
             if acc.phase == WATER:
                 nu = w.nu
             momentum += morris_viscosity_term(nu, acc.inv_rho_i, inv_rho_j, f, r2, w.eta2, u_ij)
-        if ti.static(w.riemann_eta > 0):  # Eq. 10.6 with the phase's c
-            momentum -= riemann_dissipation_term(w.riemann_eta, self.sound_speed(acc.phase), acc.rho_i,
+        if ti.static(w.riemann_eta > 0):  # Eq. 10.6, capped at the pair's local c
+            c_ij = 0.5 * (acc.c_i + self.sound_speed_s[j])
+            momentum -= riemann_dissipation_term(w.riemann_eta, c_ij, acc.rho_i,
                                                  self.p.density_s[j], acc.inv_rho_i, inv_rho_j, f, u_ij, x_ij, r2,
                                                  w.riemann_skip(j, r2))
         acc.momentum += m_j * momentum
@@ -353,9 +364,10 @@ class AirPhase:
             acc.diffusion += -w.diffusion_gap(j, acc.rho_i, x_ij, gradient) * f * m_j * inv_rho_j
 
     @ti.func
-    def add_interface_terms(self, j, x_ij, r2, f, u_ij, inv_rho_j, m_j, phase_j, acc: ti.template()):
-        """A pair across the interface: the acoustic Riemann problem between the phases (Eq. 15.4-15.5)."""
-        z_j = self.impedance(phase_j)
+    def add_interface_terms(self, j, x_ij, r2, f, u_ij, inv_rho_j, m_j, acc: ti.template()):
+        """A pair across the interface: the acoustic Riemann problem between the two particles,
+        each side's impedance rho c at its own density and local c (Eq. 15.4-15.5)."""
+        z_j = self.p.density_s[j] * self.sound_speed_s[j]
         volume_j = m_j * inv_rho_j
         p_star = (z_j * acc.p_i + acc.z_i * self.p.pressure_s[j]) / (acc.z_i + z_j)  # Eq. 15.4
         acc.continuity += 2.0 * acc.rho_i * volume_j * z_j / (acc.z_i + z_j) * f * u_ij.dot(x_ij)  # Eq. 15.5

@@ -101,6 +101,9 @@ def riemann_dissipation_term(eta, c, rho_i, rho_j, inv_rho_i, inv_rho_j, f, u_ij
 
 @ti.data_oriented
 class FluidModel:
+    """The water: a body of the step (passes.py) whose passes are the single-phase sweeps."""
+
+    schedules = SCHEDULES  # the pair schedules its sweeps run with
     def __init__(self, scene, particles, grid, lists, boundaries, schedule: str = "full"):
         if schedule not in SCHEDULES:
             raise ValueError(f"schedule = {schedule!r}: expected one of {', '.join(SCHEDULES)}")

@@ -180,7 +180,7 @@ class Simulation:
         self.boundaries = Boundaries(scene, self.particles)
         # each pair once on a CPU, where threads are few and float atomics dear; each pair
         # from both sides on a GPU, where one thread per particle needs no coordination
-        schedules = [s for s in SCHEDULES if all(s in getattr(body, "schedules", SCHEDULES) for body in types)]
+        schedules = [s for s in SCHEDULES if all(s in body.schedules for body in types)]
         if schedule is None:
             schedule = "full" if self.backend.is_gpu or "striped" not in schedules else "striped"
         elif schedule not in schedules:
@@ -346,7 +346,7 @@ class Simulation:
     def gather(self, plate_bottom, plate_speed, plate_accel):
         """Every slot into the sorted order, with its density and pressure: the bodies' gathers."""
         for q in ti.static(range(len(self.gather_passes))):
-            self.gather_passes[q].run(plate_bottom, plate_speed, plate_accel, 0, 0, self.health)
+            self.gather_passes[q].run(plate_bottom, plate_speed, plate_accel, 0, 0, self.health)  # (no status)
 
     @ti.kernel
     def _measure_drift(self):
