@@ -67,13 +67,13 @@ class Mutation:
 
 MUTATIONS = (
     Mutation("pressure-sign", "momentum: -(p_i + p_j)/(rho_i rho_j) grad W with its sign flipped",
-             (Edit(FLUID, "momentum = -((p_i + self.p.pressure_s[j])", "momentum = ((p_i + self.p.pressure_s[j])"),)),
+             (Edit(FLUID, "return -((p_i + p_j) * inv_rho_i", "return ((p_i + p_j) * inv_rho_i"),)),
     Mutation("pressure-drop-pj", "momentum: p_j dropped from (p_i + p_j)",
-             (Edit(FLUID, "-((p_i + self.p.pressure_s[j])", "-((p_i + 0.0 * self.p.pressure_s[j])"),)),
+             (Edit(FLUID, "return -((p_i + p_j) * inv_rho_i", "return -((p_i + 0.0 * p_j) * inv_rho_i"),)),
     Mutation("continuity-sign", "continuity: sign of m u_ij . grad W flipped",
-             (Edit(FLUID, "continuity = f * u_ij.dot(x_ij)", "continuity = -f * u_ij.dot(x_ij)"),)),
+             (Edit(FLUID, "return f * u_ij.dot(x_ij)", "return -f * u_ij.dot(x_ij)"),)),
     Mutation("viscosity-sign", "Morris viscous term added with the opposite sign",
-             (Edit(FLUID, "momentum += (self.nu * (inv_rho_i", "momentum -= (self.nu * (inv_rho_i"),)),
+             (Edit(FLUID, "return (nu * (inv_rho_i + inv_rho_j)", "return -(nu * (inv_rho_i + inv_rho_j)"),)),
     Mutation("viscosity-drop", "Morris viscous term compiled out whatever the viscosity",
              (Edit(FLUID, "self.viscous = f.viscosity > 0", "self.viscous = False"),)),
     # the kernels' Tait only: the host's numpy twins (initial state, frames) keep the right one
@@ -96,11 +96,10 @@ MUTATIONS = (
                    "self.set_filtered_density(k, kernel_sum, volume_sum)"))),
     # the accurate preset's terms (numerics.preset = "accurate", docs/accuracy.md)
     Mutation("fourtakas-correction-sign", "Fourtakas diffusion: the hydrostatic gap G z_ij added, not subtracted",
-             (Edit(FLUID, "gap -= self.acoustic.hydrostatic_gradient[None]",
-                   "gap += self.acoustic.hydrostatic_gradient[None]"),)),
+             (Edit(FLUID, "gap -= hydrostatic_gradient * x_ij", "gap += hydrostatic_gradient * x_ij"),)),
     Mutation("riemann-dissipation-sign", "Riemann dissipation: beta rho_bar (u_L - u_R) added with the opposite sign",
-             (Edit(FLUID, "momentum -= ti.select(skip, 0.0, beta * rho_bar",
-                   "momentum += ti.select(skip, 0.0, beta * rho_bar"),)),
+             (Edit(FLUID, "return ti.select(skip, 0.0, beta * rho_bar",
+                   "return -ti.select(skip, 0.0, beta * rho_bar"),)),
     Mutation("riemann-wall-sign", "Riemann wall: p* = p - rho c0 w in place of p + rho c0 w (plate and tank)",
              (Edit(FLUID, "wall = p + rho * ", "wall = p - rho * "),)),
     # the ti.funcs only (the text before each numpy twin makes the pattern unique)
