@@ -185,10 +185,14 @@ def with_mutation(copy: Path, mutation: Mutation, pytest_args: list[str], timeou
             path.write_text(original)
 
 
+# breaks the package's import: the copy's tests must then fail to collect (its pattern is checked
+# with the mutations', so --check sees it go stale too)
+CANARY_MUTATION = Mutation("canary", "", (Edit("taichi_sph/__init__.py", "from taichi_sph.version import __version__\n",
+                                               f'raise ImportError("{CANARY}")\n'),))
+
+
 def check_canary(copy: Path, pytest_args: list[str]) -> None:
-    canary = Mutation("canary", "", (Edit("taichi_sph/__init__.py", '__version__ = "0.1.0"',
-                                          f'raise ImportError("{CANARY}")'),))
-    outcome = with_mutation(copy, canary, ["--collect-only", *pytest_args], timeout=300)
+    outcome = with_mutation(copy, CANARY_MUTATION, ["--collect-only", *pytest_args], timeout=300)
     if outcome.rc == 0 or CANARY not in outcome.output:
         raise CheckError("the canary in the copy's taichi_sph/__init__.py did not break collection: the tests "
                          "import taichi_sph from somewhere else, so no mutation would be seen\n"
@@ -257,10 +261,10 @@ def main(argv=None) -> int:
     copy = Path(tempfile.mkdtemp(prefix="taichi-sph-mutation-")) / "repo"
     try:
         copy_tree(copy)
-        for m in chosen:  # every pattern checked before anything runs
+        for m in (CANARY_MUTATION, *chosen):  # every pattern checked before anything runs
             mutated_files(copy, m)
         if args.check:
-            print(f"{len(chosen)} mutation(s): every pattern found once")
+            print(f"{len(chosen)} mutation(s) and the canary: every pattern found once")
             return 0
         print(f"copy: {copy}", file=sys.stderr)
         check_canary(copy, pytest_args)
