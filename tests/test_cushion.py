@@ -104,6 +104,9 @@ def test_cli_matrix(capsys):
     (["plate2d"], "plate.gap"),  # the single-phase scene starts the plate on the water
     (["plate3d", "--set", "plate.gap=0.02", "--set", "plate.depth=0.2"], "plate.depth"),
     (["plate2d_air", "--set", "plate.velocity=0"], "velocity"),
+    # plate3d's water has a fixed c0 and no bubbles: the matrix's aerations would all be pure water
+    (["plate3d", "--set", "plate.gap=0.02", "--matrix"], "fluid.aeration = 0.0078"),
+    (["plate3d", "--set", "plate.gap=0.02", "--set", "fluid.aeration=0.016"], "fluid.mixture"),
 ])
 def test_cli_refuses_what_it_cannot_model(args, named, capsys):
     with pytest.raises(SystemExit) as exc:

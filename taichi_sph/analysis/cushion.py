@@ -236,6 +236,11 @@ def from_scene(scene, shape: str | None = None) -> Cushion:
     f = scene.fluid
     air = scene.air
     bubbly = f.mixture == "bubbly"
+    if f.aeration > 0 and not bubbly and not isinstance(f.c0, str):
+        raise UsageError(f"fluid.aeration = {f.aeration!r}: this water (fluid.mixture = {f.mixture!r}, fluid.c0 = "
+                         f"{f.c0!r} m/s) does not read the aeration, so its cushion would be the pure water's; "
+                         "expected fluid.mixture = \"bubbly\" (with fluid.c0 = 1480, plate2d_air's water, the "
+                         "model of the 2D matrix) or fluid.c0 = \"brennen\"")
     return Cushion(width=plate.width, velocity=plate.velocity, gap=plate.gap, rho_l=f.rho0, c0=scene.c0,
                    aeration=f.aeration if bubbly else 0.0, polytropic_k=f.polytropic_k,
                    rho_a=air.rho0 if air is not None else f.gas_density,
