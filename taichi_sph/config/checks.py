@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from taichi_sph.config.keys import Probe
-from taichi_sph.config.scene_model import SYMMETRY_AXIS_NAMES, Scene
+from taichi_sph.config.scene_model import SYMMETRY_AXIS_NAMES, UNBOUNDED, Scene
 from taichi_sph.errors import SceneError
 
 # Particle slots are indexed by Taichi i32 fields (sph/particles.py), so no scene may hold more.
@@ -159,6 +159,57 @@ def _check_symmetry(s: Scene) -> None:
                              f"{extent / (count + 1):g}")
 
 
+def _check_levels(s: Scene) -> None:
+    """resolution.levels and its boxes: a fine region of the scene's axes inside the tank (the
+    plate's default where it has one), a coarsest spacing the water can hold, each level's box
+    far enough inside the next coarser one that the coarser level's band draws on particles of
+    the finer level alone (a gap of a band and a kernel support), and no air phase."""
+    r = s.resolution
+    given = f"resolution.levels = {r.levels!r}"
+    if s.air is not None:
+        raise SceneError(f"{given} does not combine with [air] (air.model = {s.air.model!r}): the air phase is "
+                         "computed at one resolution; expected resolution.levels = 1 or no [air]")
+    axes = ("x", "z") if s.dim == 2 else ("x", "y", "z")
+    sizes = s.tank_extent + (s.tank.height,)
+    if r.fine_region is not None:
+        where = f"resolution.fine_region = {list(r.fine_region)!r}"
+        shape = ", ".join(f"{a}_lo, {a}_hi" for a in axes)
+        if len(r.fine_region) != 2 * s.dim:
+            raise SceneError(f"{where}: expected {2 * s.dim} numbers, [{shape}] (m)")
+        for a, (lo, hi, size) in enumerate(zip(r.fine_region[0::2], r.fine_region[1::2], sizes)):
+            if not 0 <= lo < hi <= size:
+                raise SceneError(f"{where}: the box along {axes[a]} ({lo:g} to {hi:g} m) is not inside the tank "
+                                 f"(0 to {size:g} m); expected 0 <= {axes[a]}_lo < {axes[a]}_hi <= {size:g}")
+    elif s.plate is None:
+        raise SceneError(f"{given}: the scene has no [plate] to place the fine level at; expected "
+                         f"resolution.fine_region = [{', '.join(f'{a}_lo, {a}_hi' for a in axes)}] (m)")
+    coarsest = s.level_dx(r.levels - 1)
+    smallest = min(s.water_extent + (s.tank.water_depth,))
+    if 4 * r.h_over_dx * coarsest > smallest:
+        raise SceneError(f"{given}: the coarsest level's spacing, dx 2^(levels - 1) = {coarsest:g} m, is too coarse "
+                         f"for the water ({smallest:g} m across at its smallest, two kernel supports needed); "
+                         f"expected resolution.levels <= {_most_levels(s, smallest)}")
+    boxes = s.level_boxes()
+    for level in range(1, len(boxes)):
+        need = s.level_band(level) + 2 * r.h_over_dx * s.level_dx(level)
+        finer, box = boxes[level - 1], boxes[level]
+        for a in range(s.dim):
+            gaps = [finer[0][a] - box[0][a] if box[0][a] > -UNBOUNDED else math.inf,
+                    box[1][a] - finer[1][a] if box[1][a] < UNBOUNDED else math.inf]
+            if min(gaps) < need - 1e-12:
+                raise SceneError(f"resolution.level_margin = {r.level_margin!r}: level {level}'s box reaches only "
+                                 f"{min(gaps):g} m past level {level - 1}'s along {axes[a]}; its band and a kernel "
+                                 f"support need {need:g} m; expected resolution.level_margin >= "
+                                 f"{need / 2 ** (level - 1):g} (or fewer levels)")
+
+
+def _most_levels(s: Scene, smallest: float) -> int:
+    levels = 1
+    while 4 * s.resolution.h_over_dx * s.level_dx(levels) <= smallest:
+        levels += 1
+    return levels
+
+
 def check_geometry(s: Scene) -> None:
     """Relations between keys that no single key's range can express."""
     _check_dimensions(s)
@@ -171,6 +222,8 @@ def check_geometry(s: Scene) -> None:
         _check_air(s)
     if s.resolution.symmetry:
         _check_symmetry(s)
+    if s.resolution.levels > 1:
+        _check_levels(s)
     if s.fluid.mixture == "bubbly":
         _check_bubbly(s)
     _check_scheme(s)

@@ -55,6 +55,17 @@ class Resolution:
                                             "mirrored in the plane, and probes, frames and the plate map are given "
                                             "for the whole tank; needs a plate on the tank's centre along each "
                                             "axis named (empty: off, the whole tank)")
+    levels: int = key(1, doc="levels of resolution: dx in the fine region, then the spacing doubled at each of "
+                             "levels - 1 nested boxes outward, each level its own particles coupled to the next "
+                             "through overlapping bands (docs/physics.md §8.8); 1: uniform dx", ge=1)
+    fine_region: tuple[float, ...] | None = key(None, doc="the fine level's box, [x_lo, x_hi, z_lo, z_hi] in 2D, "
+                                                          "[x_lo, x_hi, y_lo, y_hi, z_lo, z_hi] in 3D (m); default "
+                                                          "with a plate: the plate's span and a plate width on each "
+                                                          "side, from its deepest travel less a plate width to the "
+                                                          "top; a scene without a plate names it")
+    level_margin: float | None = key(None, doc="how far each coarser level's box reaches past the finer one's "
+                                               "on every side inside the tank (m), doubled at each level; "
+                                               "default: the fine box's smallest horizontal size", gt=0)
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,11 @@ def brennen_sound_speed(alpha: float, p: float, k: float = 1.0, rho_liquid: floa
     return math.sqrt(k * p / (alpha * (rho_liquid * (1 - alpha) + rho_gas * alpha)))
 
 
+def _full(scene, position) -> tuple[float, ...]:
+    """A fixed probe's position with every axis (a shorter one is padded with zeros)."""
+    return tuple(position) + (0.0,) * (scene.dim - len(position))
+
+
 @dataclass(frozen=True)
 class VelocityTable:
     """A downward plate velocity against time, interpolated linearly; constant beyond its ends."""
@@ -58,6 +63,49 @@ class VelocityTable:
         ts = np.concatenate(([0.0], self.time[(self.time > 0) & (self.time < t)], [t]))
         vs = np.interp(ts, self.time, self.velocity)
         return float(np.sum(0.5 * (vs[1:] + vs[:-1]) * np.diff(ts)))
+
+
+# resolution.levels (docs/physics.md §8.8): a level's band, the particles past the edge of the
+# region it computes whose state the neighbouring level gives it, is this many kernel supports
+# (2 h_l each) and one spacing wide: those an active particle sees (one support) have a full
+# support of their own, so their rates within a step are the level's
+LEVEL_BAND_SUPPORTS = 2
+UNBOUNDED = 1.0e30  # a box face on or past a wall or the tank's top: no level boundary there
+
+
+@dataclass(frozen=True)
+class LevelRegion:
+    """Where level `level` of resolution.levels holds particles: the box `outer` (its own box,
+    R_l, grown by its band; the whole tank for the coarsest) less the box `hole` (the finer
+    level's box R_{l-1} shrunk by the band; empty for the finest). It computes inside R_l
+    (`box`) and outside R_{l-1} (`inner`); the rest is its band. Boxes are (lo, hi) tuples,
+    every axis, UNBOUNDED on faces that are no level boundary."""
+    level: int
+    box: tuple[tuple[float, ...], tuple[float, ...]]
+    inner: tuple[tuple[float, ...], tuple[float, ...]] | None
+    outer: tuple[tuple[float, ...], tuple[float, ...]]
+    hole: tuple[tuple[float, ...], tuple[float, ...]] | None
+
+    def holds(self, pos: np.ndarray) -> np.ndarray:
+        """Which of the positions (n, dim) this level holds a particle at (numpy)."""
+        keep = _inside(pos, self.outer)
+        return keep if self.hole is None else keep & ~_inside(pos, self.hole)
+
+    def computes(self, pos: np.ndarray) -> np.ndarray:
+        """Which of the positions (n, dim) lie where this level computes (numpy twin of levels.computes)."""
+        keep = _inside(pos, self.box)
+        return keep if self.inner is None else keep & ~_inside(pos, self.inner)
+
+
+def _inside(pos: np.ndarray, box) -> np.ndarray:
+    lo, hi = (np.asarray(b, dtype=float) for b in box)
+    return np.all((pos >= lo) & (pos <= hi), axis=1)
+
+
+def _grown(box, by: float):
+    """A box's faces moved out by `by` (in for negative), unbounded faces kept unbounded."""
+    lo, hi = box
+    return (tuple(v if v <= -UNBOUNDED else v - by for v in lo), tuple(v if v >= UNBOUNDED else v + by for v in hi))
 
 
 @dataclass(frozen=True)
@@ -78,6 +126,7 @@ class Scene:
     text: str = ""
     source: str = "<scene>"
     velocity_table: VelocityTable | None = None
+    level_region: LevelRegion | None = None  # set on one level's own scene (level_scene), never by a file
 
     # -- derived quantities ------------------------------------------------------------
     @property
@@ -126,6 +175,83 @@ class Scene:
         """This scene with resolution.symmetry off: the whole tank (what a symmetric run's
         frames hold, Simulation.frame)."""
         return dataclasses.replace(self, resolution=dataclasses.replace(self.resolution, symmetry=()))
+
+    # -- resolution.levels (docs/physics.md §8.8) ----------------------------------------
+    @property
+    def levels(self) -> int:
+        return self.resolution.levels
+
+    def level_dx(self, level: int) -> float:
+        return self.resolution.dx * 2 ** level
+
+    def level_band(self, level: int) -> float:
+        """The width of level `level`'s band (LEVEL_BAND_SUPPORTS kernel supports and one spacing)."""
+        dx = self.level_dx(level)
+        return (2 * LEVEL_BAND_SUPPORTS * self.resolution.h_over_dx + 1) * dx
+
+    def fine_box(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """The fine level's box as given (resolution.fine_region), or the default from the plate:
+        its span and a plate width on each side, from its deepest bottom (at time.end) less a
+        plate width up to the tank's top."""
+        r = self.resolution
+        if r.fine_region is not None:
+            v = r.fine_region
+            return tuple(v[0::2]), tuple(v[1::2])
+        assert self.plate is not None
+        half = self.plate_half_size[:-1]
+        margin = min(2 * b for b in half)
+        lo = tuple(c - b - margin for c, b in zip(self.plate_centre, half))
+        hi = tuple(c + b + margin for c, b in zip(self.plate_centre, half))
+        deepest = self.plate_bottom(self.time.end)
+        return lo + (deepest - margin,), hi + (self.tank.height,)
+
+    def level_boxes(self) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
+        """R_0 .. R_{levels-2}: the fine box, then each grown by resolution.level_margin (doubled
+        at each level); faces on or past a wall, a mirror plane or the top are unbounded."""
+        lo, hi = self.fine_box()
+        horizontal = [b - a for a, b in zip(lo[:-1], hi[:-1])]
+        margin = self.resolution.level_margin if self.resolution.level_margin is not None else min(horizontal)
+        walls_lo = self.domain_low + (0.0,)
+        walls_hi = self.tank_extent + (self.tank.height,)
+        sizes = self.water_extent + (self.tank.water_depth,)
+        boxes = []
+        for level in range(self.levels - 1):
+            grow = margin * (2 ** level - 1)
+            # faces on the cell faces of the coarser level's lattice, outward: no particle of
+            # either level starts on a level boundary
+            cell = [size / max(1, round(size / self.level_dx(level + 1))) for size in sizes]
+            box_lo = tuple(math.floor((v - grow - b) / c + 1e-9) * c + b
+                           for v, c, b in zip(lo, cell, (0.0,) * (self.dim - 1) + (self.water_base,)))
+            box_hi = tuple(math.ceil((v + grow - b) / c - 1e-9) * c + b
+                           for v, c, b in zip(hi, cell, (0.0,) * (self.dim - 1) + (self.water_base,)))
+            box_lo = tuple(-UNBOUNDED if v <= w + 1e-9 else v for v, w in zip(box_lo, walls_lo))
+            box_hi = tuple(UNBOUNDED if v >= w - 1e-9 else v for v, w in zip(box_hi, walls_hi))
+            boxes.append((box_lo, box_hi))
+        return boxes
+
+    def level_regions(self) -> list[LevelRegion]:
+        """Each level's LevelRegion, finest first."""
+        boxes = self.level_boxes()
+        whole = ((-UNBOUNDED,) * self.dim, (UNBOUNDED,) * self.dim)
+        regions = []
+        for level in range(self.levels):
+            box = boxes[level] if level < len(boxes) else whole
+            inner = boxes[level - 1] if level > 0 else None
+            band = self.level_band(level)
+            regions.append(LevelRegion(level, box, inner, _grown(box, band),
+                                       None if inner is None else _grown(inner, -band)))
+        return regions
+
+    def level_scene(self, level: int) -> Scene:
+        """Level `level`'s own scene: spacing dx 2^level, the particles of its LevelRegion only,
+        the probes at points it computes (the plate's and its map on the finest)."""
+        region = self.level_regions()[level]
+        probes = tuple(p for p in self.probes
+                       if (level == 0 if p.on_plate else region.computes(np.array([_full(self, p.position)]))[0]))
+        output = self.output if level == 0 else dataclasses.replace(self.output, plate_map=())
+        resolution = dataclasses.replace(self.resolution, dx=self.level_dx(level), levels=1, fine_region=None,
+                                         level_margin=None)
+        return dataclasses.replace(self, resolution=resolution, probes=probes, output=output, level_region=region)
 
     @property
     def water_extent(self) -> tuple[float, ...]:
@@ -292,7 +418,10 @@ class Scene:
         A submerged plate (negative gap) displaces the lattice sites within dx/2 of its box, so
         that no particle starts inside it or closer to a face than the lattice spacing allows.
         With resolution.symmetry, only the sites on the high side of each mirror plane (half or
-        a quarter of the block, in the same order)."""
+        a quarter of the block, in the same order). With resolution.levels, every level's
+        (level_scene), finest first."""
+        if self.levels > 1:
+            return np.concatenate([self.level_scene(level).fluid_lattice() for level in range(self.levels)])
         axes = [(np.arange(n) + 0.5) * s for n, s in zip(self.lattice_counts, self.lattice_spacing)]
         grids = np.meshgrid(*axes, indexing="ij")
         pos = np.stack([g.ravel(order="F") for g in grids], axis=1)
@@ -305,4 +434,6 @@ class Scene:
         low = self.domain_low if self.symmetry_axes else ()
         for a in self.symmetry_axes:
             pos = pos[pos[:, a] > low[a]]  # the high side of the mirror plane (none sits on it: checks)
+        if self.level_region is not None:  # one level of resolution.levels: its own particles
+            pos = pos[self.level_region.holds(pos)]
         return pos

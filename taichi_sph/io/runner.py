@@ -22,6 +22,7 @@ import numpy as np
 from taichi_sph.errors import UsageError
 from taichi_sph.io.hdf5 import Recorder
 from taichi_sph.platform import awake
+from taichi_sph.sph import levels
 from taichi_sph.sph.solver import BlowUp, Simulation
 from taichi_sph.units import duration
 
@@ -223,7 +224,7 @@ def _open(scene, out: Path, sim: Simulation | None, *, force: bool, resume: bool
           overrides: list[str]) -> tuple[Simulation, Recorder]:
     """The run's Simulation (`sim`, else a new one of `scene`), its state from the checkpoint
     in `out` when resuming, and the Recorder of `out`; a new file records the overrides."""
-    sim = sim or Simulation(scene)
+    sim = sim or levels.simulation(scene)
     if resume:
         load_checkpoint(sim, out)
     recorder = Recorder(out, scene, sim, force=force, resume=resume)
@@ -319,7 +320,7 @@ def execute(scene, out: str | Path, *, arch: str = "cpu", fp: int = 32, keep_awa
     make_hook(sim), if given, returns the per-step callback (the movie writer) or None; the
     callback's close() is called after the run however it ends. Raises what run raises."""
     awake.start_backend(arch, fp, keep_awake)
-    sim = Simulation(scene)
+    sim = levels.simulation(scene)
     hook = make_hook(sim) if make_hook is not None else None
     try:
         return run(scene, out, force=force, resume=resume, progress=progress, overrides=overrides, sim=sim,

@@ -106,6 +106,13 @@ class TimeStepper:
         self.dim = dim
         self.max_speed2, self.max_accel2 = fluid.max_speed2, fluid.max_accel2
         self.dt_field = ti.field(real, ())
+        # one level of resolution.levels (sph/levels.py): every level steps with one dt, the
+        # finest level's own (at most dt_cap, the coarser levels' own of the step before),
+        # imposed on the coarser ones (dt_imposed > 0); dt_own is the level's own choice
+        self.coupled = scene.level_region is not None
+        if self.coupled:
+            self.dt_own, self.dt_cap, self.dt_imposed = (ti.field(real, ()) for _ in range(3))
+            self.dt_cap[None] = 1.0e30
         self.health = ti.field(ti.i32, 4)
         self.verlet = scene.time.scheme == "verlet"
         self.symplectic = scene.time.scheme == "symplectic"
@@ -151,6 +158,11 @@ class TimeStepper:
             dt *= self.cfl
             if dt < self.min_dt:
                 self.flag(DT_COLLAPSE, -1)
+            if ti.static(self.coupled):  # the levels' common dt (sph/levels.py)
+                self.dt_own[None] = dt
+                dt = ti.min(dt, self.dt_cap[None])
+                if self.dt_imposed[None] > 0.0:
+                    dt = self.dt_imposed[None]
             if self.particles.ghost_count[None] > self.particles.ghost_capacity:
                 self.flag(GHOST_OVERFLOW, -1)
             self.dt_field[None] = dt

@@ -1,0 +1,205 @@
+"""Levels of resolution (resolution.levels, docs/physics.md §8.8): static overlapping levels,
+each its own Simulation, coupled through bands by a first-order fit.
+
+Measured (cpu, float32, 2026-12-25, AMD EPYC family 26 model 2, 2-core VM):
+
+* hydrostatic2d, dx = 0.02, the fine box x = 0.24-0.76 m and the rest at 0.04 m, 1 s (13,341
+  steps): mid-depth pressure 2448 Pa (rho g h 2452.5, -0.2 %; uniform 2446), near the floor 4346
+  (uniform 4363, -0.4 %); every level's computing mass 500.0 kg, to the bit, all run; the top
+  particle at 0.4917 m (still surface 0.5 m); the largest speed 2.0 cm/s, against 0.97 mm/s
+  uniform: a slow circulation where the level boundary meets the free surface (0.9 % of sqrt(g H)).
+* piston2d, the accurate preset, the fine level above z = 0.6 m, dx 0.02 then 0.04: the front
+  reaches z = 0.40 m at the uniform run's step (0.0 %); after the wave has crossed the level
+  boundary and come back to z = 0.75 m, z075 differs from the uniform run by at most 1.53 % of
+  the plateau (the reflection). The band's density left to the level's own continuity (the fit's
+  velocity alone) gives 4.5 %; the seed preset, whose impulsive front rings at 4.5 coarse
+  spacings a wavelength, 9.4 %.
+"""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import ROOT, use_backend
+
+from taichi_sph.config import scene
+from taichi_sph.errors import SceneError
+from taichi_sph.io import runner
+from taichi_sph.io.hdf5 import read_run
+from taichi_sph.sph import levels
+from taichi_sph.sph.solver import Simulation
+
+STILL = ["resolution.levels=2", "resolution.fine_region=[0.25, 0.75, 0, 0.7]"]
+PISTON = ["numerics.preset=accurate"]
+PISTON_LEVELS = ["resolution.levels=2", "resolution.fine_region=[0, 0.4, 0.6, 1.1]"]
+COARSE_PLATE = ["resolution.dx=0.02", "time.end=0.002"]
+
+
+def probe_series(name: str, overrides: list[str]):
+    """`name` stepped to its end: the Simulation, probe times and values (probes in scene order)."""
+    use_backend("cpu")
+    s = scene.load(name, overrides)
+    sim = levels.simulation(s)
+    times, values = [], []
+    while sim.time < s.time.end:
+        sim.step()
+        if sim.probe_rows == sim.probes.chunk:
+            t, v = sim.take_probe_rows()
+            times.append(t)
+            values.append(v)
+    t, v = sim.take_probe_rows()
+    return sim, np.concatenate(times + [t]), np.concatenate(values + [v])
+
+
+# -- the regions: who computes where ------------------------------------------------------------
+
+@pytest.mark.quick
+@pytest.mark.parametrize("name, overrides", [
+    ("plate2d", ["resolution.levels=2"]),
+    ("plate2d", ["resolution.levels=3", "resolution.dx=0.005"]),
+    ("plate2d", ["resolution.levels=3", "resolution.dx=0.005", 'resolution.symmetry=["x"]']),
+    ("plate3d", ["resolution.levels=2", "resolution.dx=0.02", 'resolution.symmetry=["x", "y"]']),
+    ("hydrostatic2d", STILL),
+])
+def test_every_point_of_the_water_is_computed_by_one_level(name, overrides):
+    """The levels' computing regions partition the tank: at every site of a lattice finer than
+    the finest, exactly one level computes; the particles that compute carry the uniform run's
+    mass to rounding (the boxes' faces lie on the coarser lattice's cell faces); a plate's levels
+    hold fewer particles than the uniform lattice."""
+    s = scene.load(name, overrides)
+    regions = s.level_regions()
+    uniform = scene.load(name, [o for o in overrides if not o.startswith("resolution.levels")])
+    fine = uniform.fluid_lattice()
+    rng = np.random.default_rng(1)
+    points = fine + rng.uniform(-0.49, 0.49, fine.shape) * s.resolution.dx
+    owners = sum(r.computes(points).astype(int) for r in regions)
+    assert np.all(owners == 1)
+    computing = 0.0
+    for level, region in enumerate(regions):
+        ls = s.level_scene(level)
+        computing += region.computes(ls.fluid_lattice()).sum() * ls.particle_mass
+    assert computing == pytest.approx(uniform.n_fluid * uniform.particle_mass, rel=1e-9)
+    if s.plate is not None:  # (the small still tank's bands outweigh what its coarse part saves)
+        assert s.n_fluid < uniform.n_fluid
+
+
+@pytest.mark.quick
+def test_one_level_is_the_plain_simulation():
+    """levels = 1 (the default) builds the Simulation of old: no band, no coupled time step (its
+    reference series are held to the bit by test_reference_series)."""
+    use_backend("cpu")
+    s = scene.load("piston2d", [])
+    sim = levels.simulation(s)
+    assert type(sim) is Simulation and s.levels == 1 and s.level_region is None
+    assert not sim.stepper.coupled and not hasattr(sim.stepper, "dt_imposed")
+
+
+# -- the still tank and the piston: the goals at CI's resolution ---------------------------------
+
+def test_a_still_tank_across_a_level_boundary_stays_hydrostatic():
+    """hydrostatic2d with its middle at dx 0.02 and the rest at 0.04, to 1 s: mid-depth pressure
+    within 1 % of rho g h; near the floor within 1 % of the uniform run; the mass that computes
+    exact; no particle above the still surface; the spurious flow at the level boundary below
+    1.5 % of sqrt(g H) (measured 0.9 %)."""
+    sim, t, v = probe_series("hydrostatic2d", STILL)
+    _, t_u, v_u = probe_series("hydrostatic2d", [])
+    s = sim.scene
+    rho_g = s.fluid.rho0 * s.fluid.gravity
+    assert v[-1, 0] == pytest.approx(rho_g * 0.25, rel=0.01)
+    assert v[-1, 1] == pytest.approx(v_u[-1, 1], rel=0.01)
+    rows = sim.level_counts()
+    assert sum(r["mass"] for r in rows) == pytest.approx(s.fluid.rho0 * 1.0 * 0.5, rel=1e-12)
+    assert [r["computing"] + r["band"] for r in rows] == [r["particles"] for r in rows]
+    assert all(r["covered"] == r["band"] for r in rows)  # the water covers every band
+    frame = sim.frame()
+    active = frame["active"].astype(bool)
+    assert frame["position"][active, 1].max() < s.tank.water_depth
+    speed = np.linalg.norm(frame["velocity"][active], axis=1).max()
+    assert speed < 0.015 * np.sqrt(s.fluid.gravity * s.tank.water_depth)
+
+
+def test_a_pressure_wave_crosses_a_level_boundary_without_reflection():
+    """piston2d (accurate preset) with a level boundary at z = 0.6 m, dx 0.02 above and 0.04
+    below, against the uniform run: the front reaches z = 0.40 m within 2 % of the uniform run's
+    time; after the wave has met the boundary and any reflection has come back to z = 0.75 m
+    (5.5 ms), z075 differs from the uniform run by less than 2 % of the plateau (measured 1.53 %)."""
+    _, t, v = probe_series("piston2d", PISTON + PISTON_LEVELS)
+    _, t_u, v_u = probe_series("piston2d", PISTON)
+    s = scene.load("piston2d", PISTON)
+    plateau = s.fluid.rho0 * s.c0 * s.plate.velocity
+    z075, z040 = 1, 2
+    front, front_u = t[np.argmax(v[:, z040] > plateau / 2)], t_u[np.argmax(v_u[:, z040] > plateau / 2)]
+    assert front == pytest.approx(front_u, rel=0.02)
+    late = t_u > 0.0055
+    reflected = np.abs(np.interp(t_u, t, v[:, z075]) - v_u[:, z075])[late].max()
+    assert reflected < 0.02 * plateau
+
+
+# -- the run: files, frames, resume -------------------------------------------------------------
+
+def test_a_levelled_run_writes_the_whole_tank_and_resumes_bit_for_bit(tmp_path, monkeypatch):
+    """plate2d at dx 0.02 with two levels through the run loop: frames hold every level's
+    particles (the band not active, `level` per particle), the probes come from the finest
+    level; interrupted at step 40 and resumed, the uninterrupted series to the bit."""
+    use_backend("cpu")
+    overrides = COARSE_PLATE + ["resolution.levels=2"]
+    s = scene.load("plate2d", overrides)
+    whole = tmp_path / "whole.h5"
+    runner.run(s, whole, force=True, progress=False, overrides=overrides)
+    want = read_run(whole)
+    frame = want.frame(-1)
+    assert len(frame["position"]) == s.n_fluid == want.attrs["n_fluid"]
+    assert set(np.unique(frame["level"])) == {0, 1}
+    regions = s.level_regions()
+    active = frame["active"].astype(bool)
+    lattice = np.concatenate([regions[lv].computes(s.level_scene(lv).fluid_lattice()) for lv in range(2)])
+    np.testing.assert_array_equal(active, lattice)
+    assert want.probes["P2"].max() > 1e5
+
+    sim = levels.simulation(s)
+    out = tmp_path / "interrupted.h5"
+    monkeypatch.setenv(runner.INTERRUPT_ENV, "40")
+    with pytest.raises(runner.Interrupted):
+        runner.run(s, out, progress=False, sim=sim, overrides=overrides)
+    monkeypatch.delenv(runner.INTERRUPT_ENV)
+    runner.run(s, out, resume=True, progress=False, sim=sim)
+    got = read_run(out)
+    np.testing.assert_array_equal(got.time, want.time)
+    for name in want.probes:
+        np.testing.assert_array_equal(got.probes[name], want.probes[name], err_msg=name)
+
+
+# -- bad input ------------------------------------------------------------------------------------
+
+@pytest.mark.quick
+@pytest.mark.parametrize("name, overrides, words", [
+    ("plate2d", ["resolution.levels=0"], ["resolution.levels", ">= 1"]),
+    ("plate2d", ["resolution.levels=1.5"], ["resolution.levels"]),
+    ("plate2d", ["resolution.levels=6"], ["resolution.levels = 6", "too coarse", "expected resolution.levels <= 5"]),
+    ("plate2d", ["resolution.levels=2", "resolution.fine_region=[2, 7, 0.5, 1.3]"],
+     ["resolution.fine_region", "along x", "not inside the tank"]),
+    ("plate2d", ["resolution.levels=2", "resolution.fine_region=[2, 4]"],
+     ["resolution.fine_region", "expected 4 numbers"]),
+    ("plate3d", ["resolution.levels=2", "resolution.fine_region=[0.5, 1, 0.5, 1.7, 0.2, 0.5]"],
+     ["resolution.fine_region", "along y"]),
+    ("hydrostatic2d", ["resolution.levels=2"], ["resolution.levels", "no [plate]", "resolution.fine_region"]),
+    ("plate2d_air", ["resolution.levels=2"], ["resolution.levels", "[air]"]),
+    ("plate2d", ["resolution.levels=3", "resolution.level_margin=0.05"],
+     ["resolution.level_margin = 0.05", "expected resolution.level_margin >="]),
+])
+def test_impossible_levels_are_refused(name, overrides, words):
+    with pytest.raises(SceneError) as err:
+        scene.load(name, overrides)
+    message = str(err.value)
+    assert all(w in message for w in words), message
+
+
+def test_the_command_line_refuses_bad_levels_with_exit_2(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "taichi_sph", "run", "hydrostatic2d", "--set", "resolution.levels=2",
+                           "--out", str(tmp_path / "x.h5"), "--quiet"], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120, env={**os.environ, "TAICHI_SPH_KEEP_AWAKE": "off"})
+    assert proc.returncode == 2, proc.stderr
+    assert "resolution.fine_region" in proc.stderr
+    assert not (tmp_path / "x.h5").exists()
