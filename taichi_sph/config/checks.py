@@ -190,6 +190,18 @@ def _check_levels(s: Scene) -> None:
                          f"for the water ({smallest:g} m across at its smallest, two kernel supports needed); "
                          f"expected resolution.levels <= {_most_levels(s, smallest)}")
     boxes = s.level_boxes()
+    if s.plate is not None and r.fine_region is not None:  # the plate's sweep, the next level's band and support clear
+        clear = s.level_band(1) + 2 * r.h_over_dx * s.level_dx(1)
+        half = s.plate_half_size
+        lo = [c - b for c, b in zip(s.plate_centre, half[:-1])] + [s.plate_bottom(s.time.end)]
+        hi = [c + b for c, b in zip(s.plate_centre, half[:-1])] + [s.plate_bottom0 + 2 * half[-1]]
+        for a in range(s.dim):
+            short = max(boxes[0][0][a] - (lo[a] - clear), (hi[a] + clear) - boxes[0][1][a])
+            if short > 1e-9:
+                raise SceneError(f"resolution.fine_region = {list(r.fine_region)!r}: the fine level's box misses "
+                                 f"the plate's sweep along {axes[a]} ({lo[a]:g} to {hi[a]:g} m over the run) and the "
+                                 f"next level's band and support around it ({clear:g} m) by {short:g} m; expected a "
+                                 "box that holds them")
     for level in range(1, len(boxes)):
         need = s.level_band(level) + 2 * r.h_over_dx * s.level_dx(level)
         finer, box = boxes[level - 1], boxes[level]

@@ -61,8 +61,10 @@ class Resolution:
     fine_region: tuple[float, ...] | None = key(None, doc="the fine level's box, [x_lo, x_hi, z_lo, z_hi] in 2D, "
                                                           "[x_lo, x_hi, y_lo, y_hi, z_lo, z_hi] in 3D (m); default "
                                                           "with a plate: the plate's span and a plate width on each "
-                                                          "side, from its deepest travel less a plate width to the "
-                                                          "top; a scene without a plate names it")
+                                                          "side (or the next level's band and kernel support, if "
+                                                          "wider), from its deepest travel as far down, to the top; "
+                                                          "it must hold the plate's sweep; a scene without a plate "
+                                                          "names it")
     level_margin: float | None = key(None, doc="how far each coarser level's box reaches past the finer one's "
                                                "on every side inside the tank (m), doubled at each level; "
                                                "default: the fine box's smallest horizontal size", gt=0)

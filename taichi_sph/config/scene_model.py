@@ -85,6 +85,7 @@ class LevelRegion:
     inner: tuple[tuple[float, ...], tuple[float, ...]] | None
     outer: tuple[tuple[float, ...], tuple[float, ...]]
     hole: tuple[tuple[float, ...], tuple[float, ...]] | None
+    planes_at: tuple[float, ...] | None = None  # the mirror planes' positions (a coarser level has no plate)
 
     def holds(self, pos: np.ndarray) -> np.ndarray:
         """Which of the positions (n, dim) this level holds a particle at (numpy)."""
@@ -169,7 +170,10 @@ class Scene:
         """Per horizontal axis the low face of the computed domain: the wall at 0, or a mirror
         plane's position (the plate's centre) on an axis of resolution.symmetry."""
         axes = self.symmetry_axes
-        return tuple(float(self.plate_centre[a]) if a in axes else 0.0 for a in range(self.dim - 1))
+        if not axes:
+            return (0.0,) * (self.dim - 1)
+        centre = self.plate_centre if self.plate is not None else self.level_region.planes_at
+        return tuple(float(centre[a]) if a in axes else 0.0 for a in range(self.dim - 1))
 
     def whole(self) -> Scene:
         """This scene with resolution.symmetry off: the whole tank (what a symmetric run's
@@ -191,15 +195,18 @@ class Scene:
 
     def fine_box(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """The fine level's box as given (resolution.fine_region), or the default from the plate:
-        its span and a plate width on each side, from its deepest bottom (at time.end) less a
-        plate width up to the tank's top."""
+        its span and a plate width on each side (or the next level's band and kernel support,
+        if wider), from its deepest bottom (at time.end) as far down, up to the tank's top."""
         r = self.resolution
         if r.fine_region is not None:
             v = r.fine_region
             return tuple(v[0::2]), tuple(v[1::2])
         assert self.plate is not None
         half = self.plate_half_size[:-1]
-        margin = min(2 * b for b in half)
+        # a plate width, and at least the next level's band and kernel support (a coarse level
+        # next to a small plate)
+        clear = self.level_band(1) + 2 * self.resolution.h_over_dx * self.level_dx(1)
+        margin = max(min(2 * b for b in half), clear)
         lo = tuple(c - b - margin for c, b in zip(self.plate_centre, half))
         hi = tuple(c + b + margin for c, b in zip(self.plate_centre, half))
         deepest = self.plate_bottom(self.time.end)
@@ -244,14 +251,20 @@ class Scene:
 
     def level_scene(self, level: int) -> Scene:
         """Level `level`'s own scene: spacing dx 2^level, the particles of its LevelRegion only,
-        the probes at points it computes (the plate's and its map on the finest)."""
+        the probes at points it computes (the plate, its probes and its map on the finest only)."""
         region = self.level_regions()[level]
+        if self.symmetry_axes:
+            region = dataclasses.replace(region, planes_at=self.plate_centre)
         probes = tuple(p for p in self.probes
                        if (level == 0 if p.on_plate else region.computes(np.array([_full(self, p.position)]))[0]))
         output = self.output if level == 0 else dataclasses.replace(self.output, plate_map=())
         resolution = dataclasses.replace(self.resolution, dx=self.level_dx(level), levels=1, fine_region=None,
                                          level_margin=None)
-        return dataclasses.replace(self, resolution=resolution, probes=probes, output=output, level_region=region)
+        # the plate and what it sweeps lie inside the finest level's box (checks): the coarser
+        # levels have no plate
+        plate = self.plate if level == 0 else None
+        return dataclasses.replace(self, resolution=resolution, probes=probes, output=output, level_region=region,
+                                   plate=plate, velocity_table=self.velocity_table if level == 0 else None)
 
     @property
     def water_extent(self) -> tuple[float, ...]:

@@ -149,7 +149,7 @@ class LevelBand:
                     u[a] = first.dot(ti.Vector([fit_u[q, a] for q in ti.static(range(d + 1))]))
         return volume, rho, u
 
-    @ti.kernel
+    @ti.func
     def interpolate(self):
         """Each band particle's new density and velocity from the other level (Eq. 8.8): the
         finer's inside the finer box, else the coarser's; `covered` where that level has water."""
@@ -173,7 +173,7 @@ class LevelBand:
                     self.new_velocity[i] = u
             self.covered[i] = covered
 
-    @ti.kernel
+    @ti.func
     def apply(self):
         p = self.sim.particles
         for i in range(p.n_fluid):
@@ -210,6 +210,7 @@ class _Probes:
         return np.array([where[lv][k] for lv, k in self.source]).reshape(self.n, -1)
 
 
+@ti.data_oriented
 class LevelledSimulation:
     """A scene with resolution.levels > 1: one Simulation per level, stepped together and
     coupled through their bands after every step; the face of a Simulation that the runner,
@@ -218,6 +219,8 @@ class LevelledSimulation:
     def __init__(self, scene, **options):
         self.scene = scene
         self.sims = [Simulation(scene.level_scene(level), **options) for level in range(scene.levels)]
+        for s in self.sims[1:]:  # the coarser levels have no plate; their pressure check has its speed
+            s.stepper.pressure_cap_speed[None] = scene.largest_plate_speed
         self.backend = self.sims[0].backend
         self.dim = scene.dim
         self.np_real = self.sims[0].np_real
@@ -241,6 +244,13 @@ class LevelledSimulation:
     def probe_rows(self) -> int:
         return self.sims[0].probe_rows
 
+    @property
+    def shepard_every(self) -> int:
+        return self.sims[0].shepard_every
+
+    def shepard_due(self) -> bool:
+        return self.sims[0].shepard_due()
+
     def plate_motion(self, t: float):
         return self.sims[0].plate_motion(t)
 
@@ -252,11 +262,16 @@ class LevelledSimulation:
         for s in coarser:
             s.stepper.dt_imposed[None] = info.dt
             s.step(timer)
-        for band in self.bands:
-            band.interpolate()
-        for band in self.bands:
-            band.apply()
+        self._couple()
         return info
+
+    @ti.kernel
+    def _couple(self):
+        """Every band's fit from the levels' new states, then every band given it (one launch)."""
+        for q in ti.static(range(len(self.bands))):
+            self.bands[q].interpolate()
+        for q in ti.static(range(len(self.bands))):
+            self.bands[q].apply()
 
     def run(self, until: float) -> None:
         while self.time < until:

@@ -44,9 +44,10 @@ class Outcome:
 
 def _run(s, every=0, watch=None):
     """Step scene `s` to its end on the current backend. Returns (sim, t, p, status)."""
-    from taichi_sph.sph.solver import BlowUp, Simulation
+    from taichi_sph.sph import levels
+    from taichi_sph.sph.solver import BlowUp
 
-    sim = Simulation(s)
+    sim = levels.simulation(s)
     times, values = [], []
     status = "complete"
     try:

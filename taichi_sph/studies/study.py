@@ -188,7 +188,8 @@ def run_case(spec: CaseSpec, extra: list[str] = (), plate_reference: float | Non
     """Run one case on the current backend (call backend.init first); return its row (see measure_rows)."""
     import taichi as ti
 
-    from taichi_sph.sph.solver import BlowUp, Simulation
+    from taichi_sph.sph import levels
+    from taichi_sph.sph.solver import BlowUp
 
     s = spec.load_scene(extra)
     names = [pr.name for pr in s.probes]
@@ -197,7 +198,7 @@ def run_case(spec: CaseSpec, extra: list[str] = (), plate_reference: float | Non
         raise UsageError(f"case {spec.case}: the scene has no probe {', '.join(map(repr, missing))} "
                          f"(probes: {', '.join(names)})")
     end = s.time.end
-    sim = Simulation(s)
+    sim = levels.simulation(s)
     times, values, status = [], [], "ok"
 
     def take():
