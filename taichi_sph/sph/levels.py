@@ -30,6 +30,8 @@ every level (a band particle is "not active", and `level` gives each its level),
 checkpoints of every level in turn.
 """
 
+import time
+
 import numpy as np
 import taichi as ti
 
@@ -262,7 +264,11 @@ class LevelledSimulation:
         for s in coarser:
             s.stepper.dt_imposed[None] = info.dt
             s.step(timer)
+        start = time.perf_counter()
         self._couple()
+        if timer is not None:
+            ti.sync()
+            timer("levels", time.perf_counter() - start)
         return info
 
     @ti.kernel
@@ -348,6 +354,15 @@ class LevelledSimulation:
 
     def memory_bytes(self) -> int:
         return sum(s.memory_bytes() for s in self.sims)
+
+    @property
+    def list_builds(self) -> int:
+        """The finest level's neighbour-list builds (the plate moves there: it sets the pace)."""
+        return self.sims[0].list_builds
+
+    def mean_neighbours(self) -> float:
+        """Every level's mean neighbours, weighted by its particles."""
+        return sum(s.mean_neighbours() * s.particles.n_fluid for s in self.sims) / self.particles.n_fluid
 
 
 def simulation(scene, **options):

@@ -30,7 +30,8 @@ from taichi_sph.errors import SceneError
 
 BLOCK = 10  # steps per timed block
 # the list build, the step's passes in their order (solver.STEP_PASSES), the host's share
-PHASES = ("grid", "ghosts", "gather", "shepard", "rates", "probes", "integrate", "host", "output")
+# (and with resolution.levels, the bands' coupling: sph/levels.py)
+PHASES = ("grid", "ghosts", "gather", "shepard", "rates", "probes", "integrate", "levels", "host", "output")
 
 
 @dataclass
@@ -141,6 +142,9 @@ def run_bench(case: str, *, dx: float | None = None, steps: int = 200, warmup: i
     extra = list(overrides) + ([f"resolution.dx={dx}"] if dx is not None else [])
     # the benchmark measures the step, not the end time: make sure the run is long enough
     s = scene_mod.load(resolve_case(case), extra)
+    if yardstick and s.levels > 1:
+        raise SceneError(f"--yardstick with resolution.levels = {s.levels}: the yardstick is one plain loop at one "
+                         "spacing; expected resolution.levels = 1 for it (the levelled speed is in the other figures)")
     be = backend.current()
 
     sim, compile_s = _compiled(s, schedule)
@@ -186,10 +190,10 @@ def _compiled(s, schedule: str | None):
     the compilation."""
     import taichi as ti
 
-    from taichi_sph.sph.solver import Simulation
+    from taichi_sph.sph import levels
 
     start = clock.perf_counter()
-    sim = Simulation(s, schedule=schedule)
+    sim = levels.simulation(s, schedule=schedule)
     sim.step()  # compiles the fused step
     ti.sync()
     return sim, clock.perf_counter() - start
