@@ -96,6 +96,41 @@ def test_one_level_is_the_plain_simulation():
     assert not sim.stepper.coupled and not hasattr(sim.stepper, "dt_imposed")
 
 
+@pytest.mark.quick
+def test_the_band_takes_the_other_levels_fit():
+    """One step of the two-level still tank: every band particle of the fine level clear of the
+    walls has the density and velocity that levels.fit_numpy gives from the coarse level's
+    particles (the ti.func against its numpy twin, from the coarse level's state before the coupling); the first-order fit of the hydrostatic
+    density is exact to 1e-6 even within a spacing of the free surface, where Shepard's mean
+    is off by a part in 10^4."""
+    use_backend("cpu")
+    s = scene.load("hydrostatic2d", STILL)
+    sim = levels.simulation(s)
+    fine, coarse = sim.sims
+    coarse.stepper.dt_imposed[None] = fine.step().dt  # LevelledSimulation.step, its coupling apart
+    coarse.step()
+    n_f, n_c = fine.particles.n_fluid, coarse.particles.n_fluid
+    x_c = coarse.particles.position.to_numpy()[:n_c]
+    rho_c, u_c = coarse.particles.density.to_numpy(), coarse.particles.velocity.to_numpy()[:n_c]
+    sim._couple()
+    x_f = fine.particles.position.to_numpy()[:n_f]
+    rho_f, u_f = fine.particles.density.to_numpy(), fine.particles.velocity.to_numpy()[:n_f]
+    band = sim.bands[0].band_np.astype(bool)
+    support = 2 * coarse.scene.h
+    clear = band & (x_f[:, 0] > support) & (x_f[:, 0] < 1 - support) & (x_f[:, 1] > support)
+    assert clear.sum() > 100
+    near_top = clear & (x_f[:, 1] > 0.48)
+    assert near_top.sum() > 5
+    from taichi_sph.sph import eos
+    for i in np.flatnonzero(clear):
+        volume, rho, u = levels.fit_numpy(x_f[i].astype(float), x_c.astype(float), rho_c.astype(float),
+                                          u_c.astype(float), coarse.scene.particle_mass, coarse.scene.h)
+        assert rho_f[i] == pytest.approx(rho, rel=2e-6)
+        np.testing.assert_allclose(u_f[i], u, atol=1e-7)
+    hydrostatic = eos.hydrostatic_density(s, x_f[near_top, 1].astype(float))
+    np.testing.assert_allclose(rho_f[near_top], hydrostatic, rtol=1e-6)
+
+
 # -- the still tank and the piston: the goals at CI's resolution ---------------------------------
 
 def test_a_still_tank_across_a_level_boundary_stays_hydrostatic():

@@ -2,18 +2,18 @@
 coupled through bands.
 
 Level l is an ordinary single-resolution Simulation of its own scene (Scene.level_scene):
-spacing dx 2^l, its own mass, smoothing length, grid and lists, and the particles of its
-LevelRegion only: the finest holds the fine box R_0 and a band around it, each coarser one
-its box R_l less the inside of the finer box, and a band on each side of every level
-boundary. Inside the box it computes (R_l, outside R_{l-1}) a level's particles are its own;
-in its band (`LevelBand`) they are stepped with the level's rates and then, after every step,
-given the density and velocity that the neighbouring level's particles have there: a
-Shepard-normalised kernel sum of that level's fluid, mirror ghosts and symmetry images,
-within its own smoothing length (Eq. 8.8). So every particle that computes sees a whole
-support of its own mass and spacing: no pair ever mixes two masses or two kernels (the
-spurious force of a 2:1 mass jump in one set, and the need to split and merge, do not arise),
-and one fluid with one rho0, c0 and gamma on every level leaves no impedance jump for a wave
-to reflect from. The scheme is the overlap coupling of adaptive particle refinement
+spacing dx 2^l, its own mass, smoothing length, grid and lists, and the lattice sites of its
+LevelRegion only (Eq. 8.9): the finest holds the fine box R_0 and a band around it, each
+coarser one its box R_l less the inside of the finer box, with a band on each side of every
+level boundary. A particle that starts where its level computes (inside R_l, outside R_{l-1})
+is its level's for the whole run; one that starts in the band (`LevelBand`) is stepped with
+the level's rates and then, after every step, given the density and velocity that the
+neighbouring level has at its position, by a first-order moving least-squares fit over that
+level's fluid, mirror ghosts and symmetry images within its own 2h (Eq. 8.10). So every
+particle that computes sees a whole support of its own mass and spacing: no pair mixes two
+masses or two kernels, and one fluid with one rho0, c0 and gamma on every level leaves no
+impedance jump for a wave to reflect from. No particle changes level, so the mass that
+computes is exact. The scheme is the overlap coupling of adaptive particle refinement
 (Barcarolo et al. 2014; Chiron et al. 2018) and DualSPHysics 5.4's variable resolution, with
 no particle created or deleted: in an impact's tens of milliseconds the far field moves
 millimetres, and the bands are wide enough to carry it.
@@ -21,13 +21,12 @@ millimetres, and the bands are wide enough to carry it.
 Every level steps with one dt: the finest level's own (its h is the smallest), capped by the
 coarser levels' own choices of the step before and imposed on them, so the levels' clocks,
 Shepard filters and probe rows stay in step. A band particle the other level does not cover
-(a Shepard volume below COVERED: spray flying over no water of that level) keeps its own
-state and counts as its level's, so the spray carries on at the level that threw it.
+(a volume sum below COVERED: spray over no water of that level) keeps its own state.
 
 What a user reads is for the whole tank: the probes each from the level that computes at
-their point (the plate's and its map from the finest), frames the particles that compute on
-every level (a band particle is "not active", and `level` gives each its level), counts and
-checkpoints of every level in turn.
+their point (the plate's and its map from the finest), frames the particles of every level
+(a band particle is "not active", and `level` gives each its level), counts and checkpoints
+of every level in turn.
 """
 
 import time
@@ -53,6 +52,27 @@ def second_moment(dim: int) -> float:
     r = np.arange(step / 2, 2.0, step)
     surface = 2 * np.pi * r if dim == 2 else 4 * np.pi * r ** 2
     return float(np.sum(w_numpy(r, dim, 1.0) * r ** 2 * surface) * step / dim)
+
+
+def fit_numpy(x, positions, densities, velocities, mass: float, h: float):
+    """numpy twin of LevelBand.sample (Eq. 8.10) at point x over the given particles: (volume
+    sum, density, velocity)."""
+    dim = len(x)
+    r = positions - x
+    q = np.linalg.norm(r, axis=1) / h
+    vw = mass / densities * w_numpy(q, dim, h) * (q < 2.0)
+    b = np.concatenate([np.ones((len(r), 1)), r / h], axis=1)
+    moments = (vw[:, None, None] * b[:, :, None] * b[:, None, :]).sum(axis=0)
+    volume = moments[0, 0]
+    fit_rho = (vw[:, None] * b * densities[:, None]).sum(axis=0)
+    fit_u = (vw[:, None, None] * b[:, :, None] * velocities[:, None, :]).sum(axis=0)
+    if volume <= 0:
+        return 0.0, 0.0, np.zeros(dim)
+    rho, u = fit_rho[0] / volume, fit_u[0] / volume
+    if np.linalg.det(moments / volume) > WELL_POSED * second_moment(dim) ** dim:
+        first = np.linalg.inv(moments)[0]
+        rho, u = first @ fit_rho, first @ fit_u
+    return float(volume), float(rho), u
 
 
 @ti.func
@@ -92,7 +112,7 @@ class LevelBand:
 
     @ti.func
     def computes(self, x):
-        """Does this level compute at x: inside its box, outside the finer level's? (Eq. 8.8)"""
+        """Does this level compute at x: inside its box, outside the finer level's? (Eq. 8.9)"""
         result = inside(x, self.box[0], self.box[1])
         if ti.static(self.has_inner):
             result = result and not inside(x, self.inner[0], self.inner[1])
@@ -100,7 +120,7 @@ class LevelBand:
 
     @ti.func
     def sample(self, source: ti.template(), x):
-        """The source level's fit at x (Eq. 8.8): its volume sum, and density and velocity by a
+        """The source level's fit at x (Eq. 8.10): its volume sum, and density and velocity by a
         moving least-squares fit of first order (exact for a linear field, so a hydrostatic
         gradient or a free surface beside the point biases nothing), or where the neighbours
         are too one-sided for one, their Shepard mean. Its fluid as it is now (after the step);
@@ -153,7 +173,7 @@ class LevelBand:
 
     @ti.func
     def interpolate(self):
-        """Each band particle's new density and velocity from the other level (Eq. 8.8): the
+        """Each band particle's new density and velocity from the other level (Eq. 8.10): the
         finer's inside the finer box, else the coarser's; `covered` where that level has water."""
         p = self.sim.particles
         for i in range(p.n_fluid):
