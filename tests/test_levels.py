@@ -100,9 +100,9 @@ def test_one_level_is_the_plain_simulation():
 def test_the_band_takes_the_other_levels_fit():
     """One step of the two-level still tank: every band particle of the fine level clear of the
     walls has the density and velocity that levels.fit_numpy gives from the coarse level's
-    particles (the ti.func against its numpy twin, from the coarse level's state before the coupling); the first-order fit of the hydrostatic
-    density is exact to 1e-6 even within a spacing of the free surface, where Shepard's mean
-    is off by a part in 10^4."""
+    particles (the ti.func against its numpy twin, from the coarse state before the coupling);
+    the first-order fit of the hydrostatic density is exact to 1e-6 even within a spacing of
+    the free surface, where Shepard's mean is off by a part in 10^4."""
     use_backend("cpu")
     s = scene.load("hydrostatic2d", STILL)
     sim = levels.simulation(s)

@@ -93,6 +93,7 @@ class CaseSpec(cases.Case):
     c0: float | None  # None: the scene's
     end: float | None  # None: the case's default
     preset: str = "seed"
+    levels: int = 1  # resolution.levels: dx near the plate, doubled at each level outward
 
     @property
     def name(self) -> str:
@@ -108,6 +109,8 @@ class CaseSpec(cases.Case):
         parts = [f"{self.case}_{self.preset}_dx{self.dx:g}"]
         parts += [f"{label}{value:g}" for label, value in (("h", self.h_over_dx), ("c0", self.c0), ("end", self.end))
                   if value is not None]
+        if self.levels > 1:
+            parts.append(f"lv{self.levels}")
         return "_".join(parts)
 
     def overrides(self) -> list[str]:
@@ -121,6 +124,8 @@ class CaseSpec(cases.Case):
             out.append(f"resolution.h_over_dx={self.h_over_dx!r}")
         if self.c0 is not None:
             out.append(f"fluid.c0={self.c0!r}")
+        if self.levels > 1:
+            out.append(f"resolution.levels={self.levels}")
         if self.case == "piston":
             height = piston_height(self)
             if height is not None:
@@ -180,8 +185,8 @@ def _run_row(spec: CaseSpec, s, plate_reference: float | None, **numbers) -> dic
     if spec.case == "plate":
         experiment = plate_reference if plate_reference is not None else plate_reference_pa()[0]
     return dict(case=spec.case, preset=s.numerics.preset, dx=s.resolution.dx, h_over_dx=s.resolution.h_over_dx,
-                c0=s.c0, theory=series.acoustic_theory(s.fluid.rho0, s.c0, s.plate.velocity), experiment=experiment,
-                **numbers)
+                c0=s.c0, levels=s.levels, theory=series.acoustic_theory(s.fluid.rho0, s.c0, s.plate.velocity),
+                experiment=experiment, **numbers)
 
 
 def run_case(spec: CaseSpec, extra: list[str] = (), plate_reference: float | None = None) -> dict:
@@ -291,8 +296,20 @@ def specs_from_args(args) -> list[CaseSpec]:
     end = getattr(args, "end", None)
     if end is not None and not (math.isfinite(end) and end > 0):
         raise UsageError(f"--end {end}: expected a positive time in seconds")
-    return [CaseSpec(case, dx, h, c0, end, preset)
-            for case in names for h in hs for c0 in c0s for dx in dxs for preset in presets]
+    levels = _levels(getattr(args, "levels", "1"))
+    return [CaseSpec(case, dx, h, c0, end, preset, lv)
+            for case in names for h in hs for c0 in c0s for lv in levels for dx in dxs for preset in presets]
+
+
+def _levels(text: str) -> list[int]:
+    """--levels: resolution.levels values, comma-separated positive integers."""
+    try:
+        values = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        values = []
+    if not values or min(values) < 1:
+        raise UsageError(f"--levels {text}: expected comma-separated positive integers, e.g. 1,3")
+    return list(dict.fromkeys(values))
 
 
 def add_parser(subparsers) -> None:
@@ -307,6 +324,8 @@ def add_parser(subparsers) -> None:
     q.add_argument("--h-over-dx", dest="h_over_dx", default=None,
                    help="smoothing ratios h/dx, comma-separated (default: each scene's)")
     q.add_argument("--c0", default=None, help="sound speeds (m/s), comma-separated (default: each scene's)")
+    q.add_argument("--levels", default="1",
+                   help="resolution.levels values, comma-separated: each a curve of its own (default 1: uniform)")
     q.add_argument("--end", type=float, default=None,
                    help="end time (s) for every case (default: piston the scene's, plate 0.002)")
     q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

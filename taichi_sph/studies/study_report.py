@@ -105,8 +105,9 @@ def _error(value: float, reference: float) -> float:
 
 
 def curve_key(row: dict) -> tuple:
-    """The curve a measure row belongs to: (case, preset, measure, h/dx, c0)."""
-    return row["case"], row["preset"], row["measure"], float(row["h_over_dx"]), float(row["c0"])
+    """The curve a measure row belongs to: (case, preset, measure, h/dx, c0, levels)."""
+    return (row["case"], row["preset"], row["measure"], float(row["h_over_dx"]), float(row["c0"]),
+            int(row.get("levels", 1)))
 
 
 def measure_rows(runs: list[dict]) -> list[dict]:
@@ -128,7 +129,8 @@ def measure_rows(runs: list[dict]) -> list[dict]:
             problem = run.get("problems", {}).get(m)
             status = run["status"] if not problem else f"{run['status']} ({m}: {problem})"
             rows.append(dict(case=run["case"], preset=run["preset"], measure=m, dx=run["dx"],
-                             h_over_dx=run["h_over_dx"], c0=run["c0"], particles=run["particles"],
+                             h_over_dx=run["h_over_dx"], c0=run["c0"], levels=int(run.get("levels", 1)),
+                             particles=run["particles"],
                              steps=run["steps"], wall_s=run["wall_s"], compile_s=run["compile_s"],
                              value=float(run["values"].get(m, math.nan)), reference=float(run["theory"]),
                              reference_is="theory", order=math.nan,
@@ -150,7 +152,8 @@ def measure_rows(runs: list[dict]) -> list[dict]:
     first_case = {c: k for k, c in reversed(list(enumerate(r["case"] for r in rows)))}
     first_preset = {p: k for k, p in reversed(list(enumerate(r["preset"] for r in rows)))}
     rows.sort(key=lambda r: (first_case[r["case"]], MEASURES[r["case"]].index(r["measure"]),
-                             first_preset[r["preset"]], float(r["h_over_dx"]), float(r["c0"]), -float(r["dx"])))
+                             first_preset[r["preset"]], float(r["h_over_dx"]), float(r["c0"]), int(r["levels"]),
+                             -float(r["dx"])))
     return rows
 
 
@@ -167,7 +170,8 @@ def extrapolations(rows: list[dict]) -> list[dict]:
         values = {float(r["dx"]): r["value"] for r in members}
         fit = richardson(values)
         dxs = sorted(values, reverse=True)
-        out.append(dict(case=key[0], preset=key[1], measure=key[2], h_over_dx=key[3], c0=key[4], dxs=dxs,
+        out.append(dict(case=key[0], preset=key[1], measure=key[2], h_over_dx=key[3], c0=key[4], levels=key[5],
+                        dxs=dxs,
                         values=[values[dx] for dx in dxs], fit=fit,
                         model_error=_error(fit.value, members[0]["experiment"])))
     return out
@@ -183,17 +187,17 @@ def dominated(better: list[tuple[float, float]], worse: list[tuple[float, float]
 
 
 def dominance(rows: list[dict], better: str = "accurate", worse: str = "seed") -> list[dict]:
-    """Per (case, measure, h/dx, c0) where both presets ran: how many of `worse`'s points
+    """Per (case, measure, h/dx, c0, levels) where both presets ran: how many of `worse`'s points
     `better` dominates (dominated) and the other way round, over the discretisation errors."""
     points: dict[tuple, dict[str, list[tuple[float, float]]]] = {}
     for r in rows:
-        case, preset, m, h, c0 = curve_key(r)
-        points.setdefault((case, m, h, c0), {}).setdefault(preset, []).append((r["wall_s"], abs(r["error"])))
+        case, preset, m, h, c0, lv = curve_key(r)
+        points.setdefault((case, m, h, c0, lv), {}).setdefault(preset, []).append((r["wall_s"], abs(r["error"])))
     out = []
-    for (case, m, h, c0), by_preset in points.items():
+    for (case, m, h, c0, lv), by_preset in points.items():
         if better in by_preset and worse in by_preset:
             b, w = by_preset[better], by_preset[worse]
-            out.append(dict(case=case, measure=m, h_over_dx=h, c0=c0, better=better, worse=worse,
+            out.append(dict(case=case, measure=m, h_over_dx=h, c0=c0, levels=lv, better=better, worse=worse,
                             dominated=dominated(b, w), of=len(w), back=dominated(w, b), of_back=len(b)))
     return out
 
@@ -201,7 +205,7 @@ def dominance(rows: list[dict], better: str = "accurate", worse: str = "seed") -
 # --------------------------------------------------------------------------- the outputs
 
 
-COLUMNS = ("case", "preset", "measure", "dx", "h_over_dx", "c0", "particles", "steps", "wall_s", "compile_s",
+COLUMNS = ("case", "preset", "measure", "dx", "h_over_dx", "c0", "levels", "particles", "steps", "wall_s", "compile_s",
            "value", "reference", "reference_is", "order", "error", "experiment", "model_error", "spread", "status")
 
 
@@ -239,10 +243,11 @@ def _reference_is(r: dict) -> str:
 def markdown(rows: list[dict], notes: list[str] = ()) -> str:
     """The study as Markdown: the measure rows; the Richardson extrapolations; per measure,
     how many of one preset's points the other dominates."""
-    head = ["case", "preset", "measure", "dx (m)", "h/dx", "c0 (m/s)", "particles", "steps", "wall (s)", "value",
-            "reference", "discretisation error", "model error (vs experiment)", "spread", "status"]
+    head = ["case", "preset", "measure", "dx (m)", "h/dx", "c0 (m/s)", "levels", "particles", "steps", "wall (s)",
+            "value", "reference", "discretisation error", "model error (vs experiment)", "spread", "status"]
     cells = [[r["case"], r["preset"], r["measure"], f"{r['dx']:g}", f"{r['h_over_dx']:g}", f"{r['c0']:g}",
-              str(r["particles"]), str(r["steps"]), f"{r['wall_s']:.3f}", _pressure(r["value"], r["case"]),
+              str(r.get("levels", 1)), str(r["particles"]), str(r["steps"]), f"{r['wall_s']:.3f}",
+              _pressure(r["value"], r["case"]),
               f"{_pressure(r['reference'], r['case'])} ({_reference_is(r)})", _pct(r["error"]),
               _pct(r["model_error"]), _pct(r["spread"]), r.get("status", "ok")] for r in rows]
     lines = ["# Error against cost", ""] + ([*notes, ""] if notes else []) + markdown_table(head, cells)
@@ -252,10 +257,10 @@ def markdown(rows: list[dict], notes: list[str] = ()) -> str:
                   "From the three finest resolutions: p = log(|f3 - f2| / |f2 - f1|) / log(r), f1 the finest, "
                   "f* = f1 + (f1 - f2) / (r^p - 1); where the order is undefined the reference is the finest "
                   "value. The model's error is f* against the experiment.", ""]
-        head = ["case", "preset", "measure", "h/dx", "c0 (m/s)", "values, coarse to fine", "r", "order p",
+        head = ["case", "preset", "measure", "h/dx", "c0 (m/s)", "levels", "values, coarse to fine", "r", "order p",
                 "extrapolated", "model error (f* vs experiment)", "note"]
         lines += markdown_table(head, [
-            [f["case"], f["preset"], f["measure"], f"{f['h_over_dx']:g}", f"{f['c0']:g}",
+            [f["case"], f["preset"], f["measure"], f"{f['h_over_dx']:g}", f"{f['c0']:g}", str(f["levels"]),
              " -> ".join(f"{_pressure(v, f['case'])} (dx {dx:g})" for v, dx in zip(f["values"], f["dxs"])),
              f"{f['fit'].ratio:.3g}" if math.isfinite(f["fit"].ratio) else "n/a",
              f"{f['fit'].order:.3g}" if f["fit"].defined else "undefined",
@@ -266,9 +271,10 @@ def markdown(rows: list[dict], notes: list[str] = ()) -> str:
         lines += ["", "## Which preset dominates", "",
                   "A point dominates another when its wall time and its |discretisation error| are both at most "
                   "the other's.", ""]
-        head = ["case", "measure", "h/dx", "c0 (m/s)", "seed points accurate dominates",
+        head = ["case", "measure", "h/dx", "c0 (m/s)", "levels", "seed points accurate dominates",
                 "accurate points seed dominates"]
         lines += markdown_table(head, [[d["case"], d["measure"], f"{d['h_over_dx']:g}", f"{d['c0']:g}",
+                                        str(d["levels"]),
                                         f"{d['dominated']} of {d['of']}", f"{d['back']} of {d['of_back']}"]
                                        for d in pairs])
     return "\n".join(lines) + "\n"
@@ -303,16 +309,16 @@ def plot(rows: list[dict], path: Path) -> None:
     fig, axes = plt.subplots(lines, columns, figsize=(4.6 * columns, 3.9 * lines), squeeze=False)
     for ax, (case, m, which) in zip(axes.flat, panels):
         mine = [r for r in rows if r["case"] == case and r["measure"] == m]
-        variants = sorted({(float(r["h_over_dx"]), float(r["c0"])) for r in mine})
+        variants = sorted({(float(r["h_over_dx"]), float(r["c0"]), int(r["levels"])) for r in mine})
         curves: dict[tuple, list[tuple[float, float, float]]] = {}
         for r in mine:
             e = r[which]
             if math.isfinite(e) and e != 0 and r["wall_s"] > 0:
                 curves.setdefault(curve_key(r), []).append((r["wall_s"], abs(e), r["dx"]))
-        for (_, preset, _, h, c0), pts in curves.items():
+        for (_, preset, _, h, c0, lv), pts in curves.items():
             pts.sort(key=lambda pt: -pt[2])
-            k = variants.index((h, c0))
-            label = preset if len(variants) == 1 else f"{preset} (h/dx {h:g}, c0 {c0:g})"
+            k = variants.index((h, c0, lv))
+            label = preset if len(variants) == 1 else f"{preset} (h/dx {h:g}, c0 {c0:g}, levels {lv})"
             ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="os^vD"[k % 5], linestyle=("-", "--", ":")[k % 3],
                     color=PRESET_COLOURS.get(preset), label=label)
             for w, e, dx in pts:
