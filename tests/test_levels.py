@@ -177,7 +177,8 @@ def test_a_pressure_wave_crosses_a_level_boundary_without_reflection():
 def test_a_levelled_run_writes_the_whole_tank_and_resumes_bit_for_bit(tmp_path, monkeypatch):
     """plate2d at dx 0.02 with two levels through the run loop: frames hold every level's
     particles (the band not active, `level` per particle), the probes come from the finest
-    level; interrupted at step 40 and resumed, the uninterrupted series to the bit."""
+    level, `render` draws its finest level; interrupted at step 40 and resumed, the
+    uninterrupted series to the bit."""
     use_backend("cpu")
     overrides = COARSE_PLATE + ["resolution.levels=2"]
     s = scene.load("plate2d", overrides)
@@ -192,6 +193,12 @@ def test_a_levelled_run_writes_the_whole_tank_and_resumes_bit_for_bit(tmp_path, 
     lattice = np.concatenate([regions[lv].computes(s.level_scene(lv).fluid_lattice()) for lv in range(2)])
     np.testing.assert_array_equal(active, lattice)
     assert want.probes["P2"].max() > 1e5
+
+    from taichi_sph.render import FrameOptions
+    from taichi_sph.render.movie import render_file
+    done = render_file(whole, tmp_path / "whole.mp4", size=(320, 200), stills=(0.002,),
+                       options=FrameOptions(mode="particles", region=(2.5, 3.5, 0.5, 1.3)))
+    assert done["frames"] == len(want.frame_keys) and len(done["stills"]) == 1  # the finest level drawn
 
     sim = levels.simulation(s)
     out = tmp_path / "interrupted.h5"

@@ -209,7 +209,9 @@ def write_xdmf(h5_path: Path, f: h5py.File) -> None:
         prec = g["position"].dtype.itemsize
         attrs = []
         for field_name, kind in (("velocity", "Vector"), ("density", "Scalar"), ("pressure", "Scalar"),
-                                 ("active", "Scalar")):
+                                 ("active", "Scalar"), ("level", "Scalar")):
+            if field_name not in g:  # (level: resolution.levels only)
+                continue
             ds = g[field_name]
             dims = f"{n} {dim}" if kind == "Vector" else f"{n}"
             number = "UChar" if ds.dtype == np.uint8 else "Float"

@@ -88,11 +88,13 @@ def view(scene, size: tuple[int, int] = (1280, 720), options: FrameOptions | Non
     """Run `scene` in a live window until the user quits (or `max_frames` frames are drawn).
 
     Call backend.init() first. Returns {"frames", "steps", "time"}."""
-    from taichi_sph.sph.solver import BlowUp, Simulation
+    from taichi_sph.sph import levels
+    from taichi_sph.sph.solver import BlowUp
 
-    sim = Simulation(scene)
+    sim = levels.simulation(scene)
     window = open_window(f"taichi-sph view: {scene.info.name}", size, show=True)
-    renderer = Renderer(sim, replace(options or FrameOptions(), size=tuple(size)), window=window)
+    # with resolution.levels the window draws the finest level: the plate, its box and band
+    renderer = Renderer(levels.finest(sim), replace(options or FrameOptions(), size=tuple(size)), window=window)
     looks = LOOKS_3D if scene.dim == 3 else LOOKS_2D
     gui = window.get_gui()
     opts = renderer.options

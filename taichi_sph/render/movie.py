@@ -22,6 +22,7 @@ import numpy as np
 from taichi_sph.render.errors import RenderError, usage_error
 from taichi_sph.render.frames import Renderer
 from taichi_sph.render.options import FrameOptions
+from taichi_sph.sph import levels
 
 VIDEO_SUFFIXES = (".mp4", ".m4v", ".mov", ".mkv")
 DEFAULT_FRAMES = 200  # frames in a movie of a whole run, when no interval is given
@@ -156,7 +157,8 @@ class MovieHook:
                  still_base: str | Path | None = None, renderer: Renderer | None = None):
         options = options or FrameOptions()
         self.sim = sim
-        self.renderer = renderer or Renderer(sim, replace(options, size=tuple(size)))
+        # with resolution.levels the movie draws the finest level: the plate, its box and band
+        self.renderer = renderer or Renderer(levels.finest(sim), replace(options, size=tuple(size)))
         self.path = Path(path) if path is not None else None
         self.movie = MovieWriter(self.path, fps, self.renderer.size) if self.path is not None else None
         self.movie_scale = self.renderer.pressure_scale(movie=True)
@@ -225,8 +227,14 @@ def scene_from_run(run_file):
 
 
 def load_frame(sim, frame: dict) -> None:
-    """Put a stored frame's particles into the Simulation (the grid is rebuilt when drawing)."""
+    """Put a stored frame's particles into the Simulation (the grid is rebuilt when drawing);
+    of a levelled run's frame, the finest level's."""
     from taichi_sph.sph.particles import FLUID, RETIRED
+
+    if "level" in frame:
+        finest = np.asarray(frame["level"]) == 0
+        frame = {k: (v[finest] if isinstance(v, np.ndarray) and v.shape[:1] == finest.shape else v)
+                 for k, v in frame.items()}
 
     tag = np.where(np.asarray(frame["active"]) > 0, FLUID, RETIRED).astype(np.int32)
     sim.set_state(frame["position"], frame["velocity"], frame["density"], tag, time=float(frame["time"]),
@@ -250,13 +258,18 @@ def render_file(h5path: str | Path, out: str | Path, fps: float = 25.0, size: tu
     if not run_file.frame_keys:
         raise usage_error(f"render {h5path}: the file holds no particle frames")
     # a symmetric run's frames hold the whole tank (Simulation.frame mirrors the computed part),
-    # so they are drawn on the whole scene
+    # so they are drawn on the whole scene; a levelled run's on its finest level's (its frames
+    # hold that level's particles first: they are drawn, the plate's region)
     scene = scene_from_run(run_file).whole()
+    if scene.levels > 1:
+        scene = scene.level_scene(0)
     backend.init(arch, int(run_file.attrs.get("fp", 32)))
     options = replace(options or FrameOptions(), size=tuple(size))
     sink = open_frames(out, fps, options.resolved(scene).size)
     sim = Simulation(scene)
     stored = len(run_file.frame(0)["position"])
+    if "level" in run_file.frame(0):
+        stored = int(np.sum(run_file.frame(0)["level"] == 0))
     if stored != sim.particles.n_fluid:
         raise RenderError(f"render {h5path}: its frames hold {stored} particles but its scene and overrides "
                           f"make {sim.particles.n_fluid}; the file's scene record is incomplete")

@@ -388,3 +388,8 @@ class LevelledSimulation:
 def simulation(scene, **options):
     """The Simulation of a scene: one level, or a LevelledSimulation of resolution.levels."""
     return LevelledSimulation(scene, **options) if scene.levels > 1 else Simulation(scene, **options)
+
+
+def finest(sim):
+    """The Simulation a picture draws: a LevelledSimulation's finest level (the plate's), else sim itself."""
+    return sim.sims[0] if isinstance(sim, LevelledSimulation) else sim
