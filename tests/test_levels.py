@@ -230,6 +230,8 @@ def test_a_levelled_run_writes_the_whole_tank_and_resumes_bit_for_bit(tmp_path, 
      ["resolution.fine_region", "misses the plate's sweep along x"]),
     ("hydrostatic2d", ["resolution.levels=2"], ["resolution.levels", "no [plate]", "resolution.fine_region"]),
     ("plate2d_air", ["resolution.levels=2"], ["resolution.levels", "[air]"]),
+    ("plate3d", ['resolution.symmetry=["x", "y"]', "resolution.levels=3", "resolution.level_margin=0.6"],
+     ["resolution.levels = 3", "level 2", "no water", "expected resolution.levels <= 2"]),
     ("plate2d", ["resolution.levels=3", "resolution.level_margin=0.05"],
      ["resolution.level_margin = 0.05", "expected resolution.level_margin >="]),
 ])

@@ -190,6 +190,10 @@ def _check_levels(s: Scene) -> None:
                          f"for the water ({smallest:g} m across at its smallest, two kernel supports needed); "
                          f"expected resolution.levels <= {_most_levels(s, smallest)}")
     boxes = s.level_boxes()
+    for level in range(1, r.levels):
+        if len(s.level_scene(level).fluid_lattice()) == 0:
+            raise SceneError(f"{given}: level {level} (dx {s.level_dx(level):g} m) would hold no water, the boxes of "
+                             f"the finer levels already cover the tank; expected resolution.levels <= {level}")
     if s.plate is not None and r.fine_region is not None:  # the plate's sweep, the next level's band and support clear
         clear = s.level_band(1) + 2 * r.h_over_dx * s.level_dx(1)
         half = s.plate_half_size

@@ -67,7 +67,8 @@ class Resolution:
                                                           "names it")
     level_margin: float | None = key(None, doc="how far each coarser level's box reaches past the finer one's "
                                                "on every side inside the tank (m), doubled at each level; "
-                                               "default: the fine box's smallest horizontal size", gt=0)
+                                               "default: twice what a level boundary needs, the next "
+                                               "level's band and kernel support", gt=0)
 
 
 @dataclass(frozen=True)

@@ -212,12 +212,17 @@ class Scene:
         deepest = self.plate_bottom(self.time.end)
         return lo + (deepest - margin,), hi + (self.tank.height,)
 
+    @property
+    def default_level_margin(self) -> float:
+        """resolution.level_margin's default: twice the least a level boundary needs (the next
+        level's band and kernel support, _check_levels)."""
+        return 2 * (self.level_band(1) + 2 * self.resolution.h_over_dx * self.level_dx(1))
+
     def level_boxes(self) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
         """R_0 .. R_{levels-2}: the fine box, then each grown by resolution.level_margin (doubled
         at each level); faces on or past a wall, a mirror plane or the top are unbounded."""
         lo, hi = self.fine_box()
-        horizontal = [b - a for a, b in zip(lo[:-1], hi[:-1])]
-        margin = self.resolution.level_margin if self.resolution.level_margin is not None else min(horizontal)
+        margin = self.resolution.level_margin if self.resolution.level_margin is not None else self.default_level_margin
         walls_lo = self.domain_low + (0.0,)
         walls_hi = self.tank_extent + (self.tank.height,)
         sizes = self.water_extent + (self.tank.water_depth,)
