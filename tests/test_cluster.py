@@ -1,4 +1,4 @@
-"""The studies on Dask (taichi_sph/studies/cluster.py) and the sweep's grid on it.
+"""The studies on Dask (taichi_sph/platform/cluster.py) and the sweep's grid on it.
 
 Coarse plate2d cases (dx = 0.04, a millisecond or two of the impact) on a local cluster of two
 workers: a 4-case grid runs to complete files, a worker killed mid-case (SIGKILL) loses no case,
@@ -26,7 +26,8 @@ import pytest
 from conftest import ROOT
 
 from taichi_sph.errors import UsageError
-from taichi_sph.studies import cluster, sweep
+from taichi_sph.platform import cluster
+from taichi_sph.studies import sweep
 
 COARSE = ["resolution.dx=0.04"]
 GRID = ["time.end=0.001,0.0012", "output.frame_every=0.0005,0"]

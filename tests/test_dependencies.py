@@ -1,6 +1,6 @@
 """Every third-party module the package imports is declared in pyproject.toml: the base
 dependencies for what run, report, bench, render and view need, the `cluster` extra for Dask
-(imported by studies/cluster.py alone), and the test extra holds the cluster extra, so the
+(imported by platform/cluster.py alone), and the test extra holds the cluster extra, so the
 suite tests the cluster commands. Read from the source (ast), so an import added without its
 declaration fails here before a user's fresh install does."""
 
@@ -11,7 +11,7 @@ import sys
 import pytest
 from conftest import ROOT, WITHOUT_DASK
 
-from taichi_sph.config.tomlcompat import tomllib
+from taichi_sph.platform.tomlcompat import tomllib
 
 # import name -> distribution name
 DISTRIBUTION = {"taichi": "taichi", "numpy": "numpy", "h5py": "h5py", "imageio": "imageio",
@@ -57,7 +57,7 @@ def test_every_import_of_the_package_is_declared():
         assert module in DISTRIBUTION, f"{module} (imported by {sorted(files)}) is not in this test's table"
         if module in CLUSTER_ONLY:
             assert DISTRIBUTION[module] in cluster and DISTRIBUTION[module] not in base, module
-            assert files == {"taichi_sph/studies/cluster.py"}, f"Dask imported outside studies/cluster.py: {files}"
+            assert files == {"taichi_sph/platform/cluster.py"}, f"Dask imported outside platform/cluster.py: {files}"
         else:
             assert DISTRIBUTION[module] in base, f"{module} (imported by {sorted(files)}) is not a dependency"
 

@@ -1,5 +1,5 @@
 """--scheduler local without Dask (`pip install taichi-sph`, no cluster extra): sweep, study and
-hard-cases run their cases in a pool of local processes (studies/cluster.py: LocalPool) through
+hard-cases run their cases in a pool of local processes (platform/cluster.py: LocalPool) through
 the run_job of the Dask path, so the files and the sweep.json rows are the same; a running
 scheduler's address, SLURM and PBS still refuse, naming the extra.
 
@@ -21,7 +21,7 @@ import pytest
 from conftest import ROOT, WITHOUT_DASK
 
 from taichi_sph import cli
-from taichi_sph.studies import cluster
+from taichi_sph.platform import cluster
 from taichi_sph.studies.study_report import spread
 
 SWEEP = ("--grid", "time.end=0.0002,0.0004", "--set", "resolution.dx=0.04", "--jobs", "2")

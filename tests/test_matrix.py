@@ -22,8 +22,9 @@ from conftest import ROOT, SCENES
 
 from taichi_sph.analysis import matrix, matrix_figures, reference_tables, series
 from taichi_sph.cli import UsageError
+from taichi_sph.platform import cluster
 from taichi_sph.studies import cases as study_cases
-from taichi_sph.studies import cluster, matrix_report, sweep
+from taichi_sph.studies import matrix_report, sweep
 
 REFERENCE = reference_tables.reference_dir()
 COARSE = ["resolution.dx=0.04", "time.end=0.002", "output.frame_every=0.0005"]

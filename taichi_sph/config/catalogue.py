@@ -9,8 +9,8 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from taichi_sph.config.tomlcompat import tomllib
 from taichi_sph.errors import SceneError
+from taichi_sph.platform.tomlcompat import tomllib
 
 SUFFIX = ".toml"
 

@@ -46,8 +46,8 @@ from taichi_sph.config import catalogue, checks
 from taichi_sph.config.keys import _MISSING, OPTIONAL_SECTIONS, PRESETS, SECTIONS, Probe
 from taichi_sph.config.scene_model import Scene, VelocityTable
 from taichi_sph.config.scene_model import brennen_sound_speed as brennen_sound_speed
-from taichi_sph.config.tomlcompat import tomllib
 from taichi_sph.errors import SceneError
+from taichi_sph.platform.tomlcompat import tomllib
 
 # -- loading and validation ------------------------------------------------------------
 

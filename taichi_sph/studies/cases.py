@@ -14,7 +14,7 @@ keeps its own parameters and says how they make
 What follows from those three is written here once: the scene file, the validated Scene
 with further overrides, and the stem of the case's files.
 
-A set of cases runs on Dask or the local pool (studies/cluster.py), each case in a process of
+A set of cases runs on Dask or the local pool (platform/cluster.py), each case in a process of
 its own, `run_set` giving them the progress line. Two kinds of case are run that way:
 
 - run files (run_files; sweep, validate): each case a `taichi-sph run` into OUT/<stem>.h5. A
@@ -43,8 +43,7 @@ from taichi_sph.config import catalogue
 from taichi_sph.config import scene as scene_mod
 from taichi_sph.errors import OutputError, SceneError, UsageError
 from taichi_sph.io.hdf5 import differing_scene_values, read_run
-from taichi_sph.platform import awake, backend
-from taichi_sph.studies import cluster
+from taichi_sph.platform import awake, backend, cluster
 from taichi_sph.version import __version__
 
 __all__ = ["Case", "CaseResult", "run_set", "run_files", "run_calls", "case_command", "file_state", "number_list",

@@ -137,7 +137,7 @@ def piston_height(spec: CaseSpec) -> float | None:
     """A taller tank where the piston scene's (1.1 m) leaves no kernel support above the
     plate at this dx (dx = 0.04 needs 1.14 m); None where the scene's is enough. Gravity is
     off in the piston scene and the plate spans the tank, so the air above is inert."""
-    from taichi_sph.config.tomlcompat import tomllib
+    from taichi_sph.platform.tomlcompat import tomllib
 
     raw = tomllib.loads(spec.scene_path().read_text())
     h_over_dx = spec.h_over_dx if spec.h_over_dx is not None else raw.get("resolution", {}).get("h_over_dx", 1.3)

@@ -54,8 +54,8 @@ from taichi_sph.analysis.run_measures import RunResult
 from taichi_sph.analysis.tables import markdown_table
 from taichi_sph.errors import EXIT_INTERRUPTED, UsageError
 from taichi_sph.io.hdf5 import read_run
-from taichi_sph.platform import awake, backend
-from taichi_sph.studies import cases, cluster, hard_cases
+from taichi_sph.platform import awake, backend, cluster
+from taichi_sph.studies import cases, hard_cases
 from taichi_sph.studies.validate_checks import (  # noqa: F401 (re-exported, for rows added elsewhere)
     AtLeast,
     AtMost,

@@ -16,7 +16,7 @@ A running scheduler's address, SLURM and PBS need the cluster extra (require_das
 
 `run_jobs` submits each job as a future when a worker is free for it (so the next free worker
 takes the next case, as a pool does) and collects them as they end, with `Progress` lines
-(cases done, running, failed, waiting, the ETA; studies/case_progress.py). Each job runs on a worker as a subprocess
+(cases done, running, failed, waiting, the ETA; platform/case_progress.py). Each job runs on a worker as a subprocess
 (run_job), so a case that blows up, is refused or crashes cannot take a worker, the scheduler or
 the other cases down, and each case gets its own Taichi runtime.
 
@@ -74,7 +74,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 from taichi_sph.errors import EXIT_INTERRUPTED, EXIT_USAGE, UsageError, UserError
-from taichi_sph.studies.case_progress import TICK_S, Progress  # Progress re-exported as cluster.Progress
+from taichi_sph.platform.case_progress import TICK_S, Progress  # Progress re-exported as cluster.Progress
 
 __all__ = [
     "SCHEDULERS",
@@ -243,7 +243,7 @@ REQUIRED_KEYS = ("cores", "memory")
 def load_cluster_config(path: str | Path) -> dict:
     """The options of a --cluster-config TOML file (keys of CONFIG_KEYS at its top level);
     raises UsageError naming the file, the key and what was expected."""
-    from taichi_sph.config.tomlcompat import tomllib
+    from taichi_sph.platform.tomlcompat import tomllib
 
     path = Path(path)
     try:
@@ -510,7 +510,7 @@ def call_job(name: str, target: str, kwargs: dict, folder: Path, cpu: bool = Tru
     below) and keeps what it returns in folder/<name>.json, with the kwargs, for stored_result."""
     final = folder / f"{name}.json"
     partial = partial_path(final)
-    argv = ("-m", "taichi_sph.studies.cluster", "call", target, json.dumps(kwargs), str(partial))
+    argv = ("-m", "taichi_sph.platform.cluster", "call", target, json.dumps(kwargs), str(partial))
     return Job(name, argv, str(folder / f"{name}.log"), str(final), cpu=cpu)
 
 
@@ -527,12 +527,12 @@ def stored_result(path: Path, kwargs: dict) -> dict | None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """`python -m taichi_sph.studies.cluster call MODULE:FUNCTION KWARGS_JSON OUT.json`: the
+    """`python -m taichi_sph.platform.cluster call MODULE:FUNCTION KWARGS_JSON OUT.json`: the
     process of one call_job. A UserError is one line and exit 2, as in the command line."""
     import argparse
     import importlib
 
-    p = argparse.ArgumentParser(prog="python -m taichi_sph.studies.cluster")
+    p = argparse.ArgumentParser(prog="python -m taichi_sph.platform.cluster")
     sub = p.add_subparsers(dest="command", required=True)
     call = sub.add_parser("call", help="call a function of the package and write its result as JSON")
     call.add_argument("target", metavar="MODULE:FUNCTION")

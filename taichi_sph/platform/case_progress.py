@@ -1,4 +1,4 @@
-"""The progress line of a set of cases (sweep, study, hard-cases on Dask, studies/cluster.py):
+"""The progress line of a set of cases (sweep, study, hard-cases on Dask, platform/cluster.py):
 cases done, running, failed and waiting, the elapsed time and the ETA, redrawn on a terminal and
 a plain line in a log.
 """
