@@ -213,6 +213,29 @@ def test_a_levelled_run_writes_the_whole_tank_and_resumes_bit_for_bit(tmp_path, 
         np.testing.assert_array_equal(got.probes[name], want.probes[name], err_msg=name)
 
 
+def test_a_levelled_quarter_plate3d_reads_the_uniform_quarters_impact(tmp_path):
+    """plate3d's quarter (mirror planes x and y) at dx 0.02 with a second level at 0.04, to
+    1 ms, against the uniform quarter: every probe's peak and impulses within 1e-4 (near the
+    plate the fine level's particles are the uniform lattice's until the level boundary's
+    influence has come back, measured equal to the bit), in fewer particles."""
+    use_backend("cpu")
+    base = ["resolution.dx=0.02", "time.end=0.001", 'resolution.symmetry=["x", "y"]', "output.frame_every=0",
+            "output.frame_times=[]"]
+    files = {}
+    for tag, extra in (("uniform", []), ("levels", ["resolution.levels=2"])):
+        s = scene.load("plate3d", base + extra)
+        files[tag] = tmp_path / f"{tag}.h5"
+        runner.run(s, files[tag], force=True, progress=False, overrides=base + extra)
+    from taichi_sph.analysis.report import probe_report
+    want = {r["probe"]: r for r in probe_report(read_run(files["uniform"]))}
+    got = {r["probe"]: r for r in probe_report(read_run(files["levels"]))}
+    assert set(got) == {"P1", "P2", "P3", "Y1", "Y3"}
+    for name, row in want.items():
+        for measure in ("peak_pa", "impulse_seed_pa_s", "impulse_integral_pa_s"):
+            assert got[name][measure] == pytest.approx(row[measure], rel=1e-4), (name, measure)
+    assert read_run(files["levels"]).attrs["n_fluid"] < read_run(files["uniform"]).attrs["n_fluid"]
+
+
 # -- bad input ------------------------------------------------------------------------------------
 
 @pytest.mark.quick
