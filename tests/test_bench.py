@@ -61,7 +61,7 @@ def test_bench_phases_are_the_steps_passes_in_order():
     from taichi_sph.studies.bench import PHASES
 
     assert tuple(p for p in PHASES if p in STEP_PASSES) == STEP_PASSES
-    assert set(PHASES) - set(STEP_PASSES) == {"grid", "host", "output"}
+    assert set(PHASES) - set(STEP_PASSES) == {"grid", "levels", "host", "output"}  # (levels: resolution.levels)
 
 
 def test_bench_yardstick_json_gives_both_figures_and_their_ratio():

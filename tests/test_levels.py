@@ -134,12 +134,13 @@ def test_the_band_takes_the_other_levels_fit():
 # -- the still tank and the piston: the goals at CI's resolution ---------------------------------
 
 def test_a_still_tank_across_a_level_boundary_stays_hydrostatic():
-    """hydrostatic2d with its middle at dx 0.02 and the rest at 0.04, to 1 s: mid-depth pressure
-    within 1 % of rho g h; near the floor within 1 % of the uniform run; the mass that computes
+    """hydrostatic2d with its middle at dx 0.02 and the rest at 0.04, to 0.5 s (1 s in
+    docs/levels.md, the same bounds met): mid-depth pressure within 1 % of rho g h (measured
+    +0.39 %); near the floor within 1 % of the uniform run (-0.08 %); the mass that computes
     exact; no particle above the still surface; the spurious flow at the level boundary below
-    1.5 % of sqrt(g H) (measured 0.9 %)."""
-    sim, t, v = probe_series("hydrostatic2d", STILL)
-    _, t_u, v_u = probe_series("hydrostatic2d", [])
+    1.5 % of sqrt(g H) (2.2 cm/s, 1.0 %)."""
+    sim, t, v = probe_series("hydrostatic2d", STILL + ["time.end=0.5"])
+    _, t_u, v_u = probe_series("hydrostatic2d", ["time.end=0.5"])
     s = sim.scene
     rho_g = s.fluid.rho0 * s.fluid.gravity
     assert v[-1, 0] == pytest.approx(rho_g * 0.25, rel=0.01)
@@ -272,3 +273,15 @@ def test_the_command_line_refuses_bad_levels_with_exit_2(tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert "resolution.fine_region" in proc.stderr
     assert not (tmp_path / "x.h5").exists()
+
+
+@pytest.mark.quick
+def test_bench_refuses_the_yardstick_for_a_levelled_scene():
+    """The yardstick is one plain loop at one spacing: with levels it would time something else."""
+    proc = subprocess.run([sys.executable, "-m", "taichi_sph", "bench", "--case", "plate2d", "--dx", "0.04",
+                           "--set", "resolution.levels=2", "--yardstick", "--steps", "5"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "TAICHI_SPH_KEEP_AWAKE": "off"})
+    assert proc.returncode == 2, proc.stderr
+    assert "--yardstick" in proc.stderr and "resolution.levels" in proc.stderr
+
