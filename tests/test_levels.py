@@ -16,6 +16,7 @@ Measured (cpu, float32, 2026-12-25, AMD EPYC family 26 model 2, 2-core VM):
   spacings a wavelength, 9.4 %.
 """
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -129,6 +130,15 @@ def test_the_band_takes_the_other_levels_fit():
         np.testing.assert_allclose(u_f[i], u, atol=1e-7)
     hydrostatic = eos.hydrostatic_density(s, x_f[near_top, 1].astype(float))
     np.testing.assert_allclose(rho_f[near_top], hydrostatic, rtol=1e-6)
+
+
+@pytest.mark.quick
+def test_a_levelled_scene_without_probes_gives_no_probe_locations():
+    """The recorder's header asks for every probe's location: none, in the scene's axes."""
+    use_backend("cpu")
+    s = dataclasses.replace(scene.load("hydrostatic2d", STILL), probes=())
+    sim = levels.simulation(s)
+    assert sim.probes.n == 0 and sim.probes.locations(0.0).shape == (0, 2)
 
 
 # -- the still tank and the piston: the goals at CI's resolution ---------------------------------

@@ -229,7 +229,7 @@ class _Probes:
 
     def locations(self, plate_bottom: float) -> np.ndarray:
         where = [s.probes.locations(plate_bottom) for s in self.sims]
-        return np.array([where[lv][k] for lv, k in self.source]).reshape(self.n, -1)
+        return np.array([where[lv][k] for lv, k in self.source]).reshape(self.n, self.sims[0].dim)
 
 
 @ti.data_oriented
