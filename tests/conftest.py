@@ -55,3 +55,24 @@ def arch(request):
 @pytest.fixture
 def cpu():
     return use_backend("cpu")
+
+
+def assert_resumes_bit_for_bit(s, sim, want, out, at_step: int, overrides, monkeypatch) -> None:
+    """Run scene `s` on `sim` into `out`, interrupted at step `at_step` (runner.INTERRUPT_ENV),
+    resume it there, and hold its time axis and every probe series to `want`'s (a read_run of
+    the uninterrupted run) to the bit."""
+    import numpy as np
+
+    from taichi_sph.io import runner
+    from taichi_sph.io.hdf5 import read_run
+
+    monkeypatch.setenv(runner.INTERRUPT_ENV, str(at_step))
+    with pytest.raises(runner.Interrupted):
+        runner.run(s, out, progress=False, sim=sim, overrides=list(overrides))
+    monkeypatch.delenv(runner.INTERRUPT_ENV)
+    runner.run(s, out, resume=True, progress=False, sim=sim)
+    got = read_run(out)
+    np.testing.assert_array_equal(got.time, want.time)
+    for name in want.probes:
+        np.testing.assert_array_equal(got.probes[name], want.probes[name], err_msg=name)
+

@@ -23,7 +23,8 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT, use_backend
+from conftest import ROOT, assert_resumes_bit_for_bit, use_backend
+from test_physics import run_probes
 
 from taichi_sph.config import scene
 from taichi_sph.errors import SceneError
@@ -43,15 +44,7 @@ def probe_series(name: str, overrides: list[str]):
     use_backend("cpu")
     s = scene.load(name, overrides)
     sim = levels.simulation(s)
-    times, values = [], []
-    while sim.time < s.time.end:
-        sim.step()
-        if sim.probe_rows == sim.probes.chunk:
-            t, v = sim.take_probe_rows()
-            times.append(t)
-            values.append(v)
-    t, v = sim.take_probe_rows()
-    return sim, np.concatenate(times + [t]), np.concatenate(values + [v])
+    return (sim, *run_probes(sim, s.time.end))
 
 
 # -- the regions: who computes where ------------------------------------------------------------
@@ -211,17 +204,7 @@ def test_a_levelled_run_writes_the_whole_tank_and_resumes_bit_for_bit(tmp_path, 
                        options=FrameOptions(mode="particles", region=(2.5, 3.5, 0.5, 1.3)))
     assert done["frames"] == len(want.frame_keys) and len(done["stills"]) == 1  # the finest level drawn
 
-    sim = levels.simulation(s)
-    out = tmp_path / "interrupted.h5"
-    monkeypatch.setenv(runner.INTERRUPT_ENV, "40")
-    with pytest.raises(runner.Interrupted):
-        runner.run(s, out, progress=False, sim=sim, overrides=overrides)
-    monkeypatch.delenv(runner.INTERRUPT_ENV)
-    runner.run(s, out, resume=True, progress=False, sim=sim)
-    got = read_run(out)
-    np.testing.assert_array_equal(got.time, want.time)
-    for name in want.probes:
-        np.testing.assert_array_equal(got.probes[name], want.probes[name], err_msg=name)
+    assert_resumes_bit_for_bit(s, levels.simulation(s), want, tmp_path / "interrupted.h5", 40, overrides, monkeypatch)
 
 
 def test_a_levelled_quarter_plate3d_reads_the_uniform_quarters_impact(tmp_path):

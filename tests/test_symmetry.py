@@ -26,7 +26,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT, use_backend
+from conftest import ROOT, assert_resumes_bit_for_bit, use_backend
 
 from taichi_sph.analysis.report import probe_report
 from taichi_sph.config import scene
@@ -139,17 +139,8 @@ def test_half_run_resumes_bit_for_bit(tmp, monkeypatch, tmp_path):
     (the checkpoint holds the computed half; its images follow from it)."""
     want = run_file(tmp, "plate2d", (*COARSE_2D, HALF))
     s = scene.load("plate2d", [*COARSE_2D, HALF])
-    sim = Simulation(s)
-    out = tmp_path / "interrupted.h5"
-    monkeypatch.setenv(runner.INTERRUPT_ENV, "60")
-    with pytest.raises(runner.Interrupted):
-        runner.run(s, out, progress=False, sim=sim, overrides=[*COARSE_2D, HALF])
-    monkeypatch.delenv(runner.INTERRUPT_ENV)
-    runner.run(s, out, resume=True, progress=False, sim=sim)
-    got = read_run(out)
-    np.testing.assert_array_equal(got.time, want.time)
-    for name in want.probes:
-        np.testing.assert_array_equal(got.probes[name], want.probes[name], err_msg=name)
+    assert_resumes_bit_for_bit(s, Simulation(s), want, tmp_path / "interrupted.h5", 60, [*COARSE_2D, HALF],
+                               monkeypatch)
 
 
 # -- 3D: the quarter against the whole tank ---------------------------------------------------
